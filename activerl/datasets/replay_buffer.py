@@ -1,0 +1,178 @@
+"""A growable replay buffer with a fixed capacity, so jitted training compiles once per run.
+
+The host side (`ReplayBuffer`) appends numpy transitions; `arrays()` hands a pytree of device
+arrays of the full capacity plus the traced `size` to jitted code, where `sample_batch` draws
+indices below `size`. Capacity = offline size + online budget is known up front.
+"""
+
+from __future__ import annotations
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from activerl.datasets.transitions import Transitions
+
+
+@flax.struct.dataclass
+class Batch:
+    observations: jax.Array  # [B, obs_dim]
+    actions: jax.Array  # [B, act_dim]
+    rewards: jax.Array  # [B]
+    next_observations: jax.Array  # [B, obs_dim]
+    terminals: jax.Array  # [B] float32, 1.0 cuts bootstrapping
+
+
+@flax.struct.dataclass
+class BufferArrays:
+    """The buffer as jitted code sees it: rows >= size are padding and never sampled."""
+
+    observations: jax.Array  # [C, obs_dim]
+    actions: jax.Array  # [C, act_dim]
+    rewards: jax.Array  # [C]
+    next_observations: jax.Array  # [C, obs_dim]
+    terminals: jax.Array  # [C]
+    size: jax.Array  # int32 scalar
+    recent_start: jax.Array  # int32 scalar: first row of the newest data (for mixed sampling)
+
+    @property
+    def capacity(self) -> int:
+        return self.observations.shape[0]
+
+
+def sample_batch(buffer: BufferArrays, key: jax.Array, batch_size: int,
+                 recent_fraction: float = 0.0) -> Batch:
+    """Uniform rows below `size`; with `recent_fraction` > 0 that share of the batch comes
+    uniformly from rows in [recent_start, size) instead (falls back to uniform if empty)."""
+    key_all, key_recent = jax.random.split(key)
+    idx = jax.random.randint(key_all, (batch_size,), 0, jnp.maximum(buffer.size, 1))
+    if recent_fraction > 0.0:
+        n_recent = int(round(batch_size * recent_fraction))
+        lo = jnp.minimum(buffer.recent_start, jnp.maximum(buffer.size - 1, 0))
+        recent = jax.random.randint(key_recent, (n_recent,), lo, jnp.maximum(buffer.size, lo + 1))
+        idx = idx.at[:n_recent].set(recent)
+    return Batch(
+        observations=buffer.observations[idx],
+        actions=buffer.actions[idx],
+        rewards=buffer.rewards[idx],
+        next_observations=buffer.next_observations[idx],
+        terminals=buffer.terminals[idx],
+    )
+
+
+class ReplayBuffer:
+    """Host-side storage. `add` appends; `arrays()` gives the jit-facing view."""
+
+    def __init__(self, capacity: int, obs_dim: int, act_dim: int, sim_dim: int | None = None):
+        if capacity <= 0:
+            raise ValueError(f"Expect `capacity` to be positive, actually: {capacity}")
+        self.capacity = int(capacity)
+        self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
+        self.observations = np.zeros((capacity, obs_dim), np.float32)
+        self.actions = np.zeros((capacity, act_dim), np.float32)
+        self.rewards = np.zeros((capacity,), np.float32)
+        self.next_observations = np.zeros((capacity, obs_dim), np.float32)
+        self.terminals = np.zeros((capacity,), bool)
+        self.timeouts = np.zeros((capacity,), bool)
+        self.episode_ids = np.zeros((capacity,), np.int64)
+        self.sim_states = None if sim_dim is None else np.zeros((capacity, sim_dim), np.float64)
+        self.size = 0
+        self.recent_start = 0
+
+    @staticmethod
+    def from_transitions(t: Transitions, extra_capacity: int = 0) -> ReplayBuffer:
+        sim_dim = None if t.sim_states is None else t.sim_states.shape[1]
+        buf = ReplayBuffer(max(len(t) + extra_capacity, 1), t.obs_dim, t.act_dim, sim_dim)
+        if len(t):
+            buf.add(t)
+        buf.recent_start = 0
+        return buf
+
+    def add(self, t: Transitions, mark_recent: bool = True) -> None:
+        if t.obs_dim != self.obs_dim or t.act_dim != self.act_dim:
+            raise ValueError(
+                f"transitions from {t.source} have obs/act dims ({t.obs_dim}, {t.act_dim}), "
+                f"buffer expects ({self.obs_dim}, {self.act_dim})"
+            )
+        n = len(t)
+        if self.size + n > self.capacity:
+            raise ValueError(
+                f"buffer capacity {self.capacity} exceeded: holds {self.size}, adding {n}"
+            )
+        s = slice(self.size, self.size + n)
+        self.observations[s] = t.observations
+        self.actions[s] = t.actions
+        self.rewards[s] = t.rewards
+        self.next_observations[s] = t.next_observations
+        self.terminals[s] = t.terminals
+        self.timeouts[s] = t.timeouts
+        self.episode_ids[s] = t.episode_ids
+        if self.sim_states is not None and t.sim_states is not None:
+            self.sim_states[s] = t.sim_states
+        if mark_recent:
+            self.recent_start = self.size
+        self.size += n
+
+    def transitions(self, start: int = 0, stop: int | None = None) -> Transitions:
+        stop = self.size if stop is None else stop
+        s = slice(start, stop)
+        return Transitions(
+            observations=self.observations[s].copy(),
+            actions=self.actions[s].copy(),
+            rewards=self.rewards[s].copy(),
+            next_observations=self.next_observations[s].copy(),
+            terminals=self.terminals[s].copy(),
+            timeouts=self.timeouts[s].copy(),
+            episode_ids=self.episode_ids[s].copy(),
+            sim_states=None if self.sim_states is None else self.sim_states[s].copy(),
+            source="<replay buffer>",
+        )
+
+    def arrays(self) -> BufferArrays:
+        return BufferArrays(
+            observations=jnp.asarray(self.observations),
+            actions=jnp.asarray(self.actions),
+            rewards=jnp.asarray(self.rewards),
+            next_observations=jnp.asarray(self.next_observations),
+            terminals=jnp.asarray(self.terminals, jnp.float32),
+            size=jnp.asarray(self.size, jnp.int32),
+            recent_start=jnp.asarray(self.recent_start, jnp.int32),
+        )
+
+    def sample(self, key: jax.Array, batch_size: int) -> Batch:
+        if self.size == 0:
+            raise ValueError("cannot sample from an empty ReplayBuffer")
+        return sample_batch(self.arrays(), key, batch_size)
+
+    def save(self, path) -> None:
+        from activerl.files import atomic_write_with
+
+        fields = dict(observations=self.observations[: self.size],
+                      actions=self.actions[: self.size], rewards=self.rewards[: self.size],
+                      next_observations=self.next_observations[: self.size],
+                      terminals=self.terminals[: self.size], timeouts=self.timeouts[: self.size],
+                      episode_ids=self.episode_ids[: self.size],
+                      meta=np.array([self.capacity, self.size, self.recent_start]))
+        if self.sim_states is not None:
+            fields["sim_states"] = self.sim_states[: self.size]
+        atomic_write_with(path, lambda p: np.savez(p, **fields))
+
+    @staticmethod
+    def load(path) -> ReplayBuffer:
+        try:
+            z = np.load(path)
+        except (OSError, ValueError) as e:
+            raise ValueError(f"cannot read replay buffer {path}: {e}") from e
+        capacity, size, recent = (int(x) for x in z["meta"])
+        sim = z["sim_states"] if "sim_states" in z else None
+        buf = ReplayBuffer(capacity, z["observations"].shape[1], z["actions"].shape[1],
+                           None if sim is None else sim.shape[1])
+        t = Transitions(observations=z["observations"], actions=z["actions"],
+                        rewards=z["rewards"], next_observations=z["next_observations"],
+                        terminals=z["terminals"], timeouts=z["timeouts"],
+                        episode_ids=z["episode_ids"], sim_states=sim, source=str(path))
+        if size:
+            buf.add(t)
+        buf.recent_start = recent
+        return buf

@@ -1,0 +1,77 @@
+"""Atomic file writes and pytree (de)serialisation shared by every saved object.
+
+Nothing on disk is ever half-written: data goes to `<path>.tmp` and is moved into place with
+`os.replace`, which is atomic on POSIX file systems.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import flax.serialization
+import jax
+import numpy as np
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_json(path: str | os.PathLike, obj: Any) -> None:
+    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")
+
+
+def atomic_write_with(path: str | os.PathLike, write: Callable[[Path], None]) -> None:
+    """Let `write(tmp_path)` produce the file (e.g. np.savez, savefig), then move it into place."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp" + path.suffix)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def read_json(path: str | os.PathLike) -> Any:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"expected a JSON file at {path}, found none")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path} is not valid JSON: {e}") from e
+
+
+def save_pytree(path: str | os.PathLike, tree: Any) -> None:
+    """Serialise a pytree's arrays (msgpack). Static fields are not stored: rebuild a template."""
+    host = jax.tree_util.tree_map(np.asarray, flax.serialization.to_state_dict(tree))
+    atomic_write_bytes(path, flax.serialization.msgpack_serialize(host))
+
+
+def load_pytree(path: str | os.PathLike, template: Any) -> Any:
+    """Restore into `template` (an object of the same structure, e.g. made by `init`)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        raw = flax.serialization.msgpack_restore(path.read_bytes())
+        return flax.serialization.from_state_dict(template, raw)
+    except (ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"checkpoint {path} does not match the expected structure: {e}") from e
