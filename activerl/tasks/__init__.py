@@ -1,0 +1,1 @@
+"""Tasks: named environments with their offline data, rho-hat and reference returns."""

@@ -1,0 +1,95 @@
+"""What a task is: an environment that can be reset to any state, its offline data, its
+candidate initial states (rho-hat), its horizon and its reference returns.
+
+Implementations live in one module per family (`maze2d.py`, later `locomotion.py`, ...)
+and register themselves in `activerl.tasks.registry`.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+
+from activerl.datasets.transitions import Transitions
+
+
+class ResettableEnv(gym.Env):
+    """A Gymnasium env whose simulator can be put in an arbitrary state.
+
+    `reset_to(sim_state)` sets the exact simulator state (qpos then qvel), restarts the
+    episode's step count and time limit, and returns `(observation, info)` like `reset`.
+    A state of the wrong shape, non-finite, or inside a wall raises `ValueError`.
+    """
+
+    @abc.abstractmethod
+    def reset_to(self, sim_state: np.ndarray) -> tuple[np.ndarray, dict]: ...
+
+    @abc.abstractmethod
+    def sim_state(self) -> np.ndarray:
+        """The current simulator state (qpos then qvel), as `reset_to` accepts it."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ReferenceReturns:
+    random: float
+    expert: float
+    source: str  # where the numbers come from (a benchmark command, or D4RL's infos.py)
+
+    def normalize(self, returns) -> np.ndarray:
+        r = np.asarray(returns, dtype=np.float64)
+        return 100.0 * (r - self.random) / (self.expert - self.random)
+
+
+class Task(abc.ABC):
+    name: str
+    family: str  # "maze2d", "locomotion", ...: selects exploration defaults
+    horizon: int  # episode length of the original MDP
+    obs_dim: int
+    act_dim: int
+    sim_dim: int  # length of a simulator state vector
+
+    @abc.abstractmethod
+    def make_env(self, seed: int | None = None) -> ResettableEnv:
+        """The original MDP: `reset` draws from rho; `reset_to` starts anywhere."""
+
+    @abc.abstractmethod
+    def offline_dataset(self) -> Transitions:
+        """The data the agent starts with (pruned / subsampled), generated if missing."""
+
+    @abc.abstractmethod
+    def candidate_pool(self) -> Transitions:
+        """rho-hat's support: the valid initial states (by default the full, unpruned
+        dataset's states). Only candidates are drawn from it; the agent never trains on it."""
+
+    def candidate_states(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Draw n candidates from rho-hat: (sim_states [n, sim_dim], observations [n, obs])."""
+        pool = self.candidate_pool()
+        idx = rng.integers(0, len(pool), size=n)
+        return pool.sim_states[idx], pool.observations[idx]
+
+    @property
+    @abc.abstractmethod
+    def reference_returns(self) -> ReferenceReturns:
+        """Our own measured random / expert returns on this environment."""
+
+    @property
+    def d4rl_reference_returns(self) -> ReferenceReturns | None:
+        """D4RL's published ones (only to set numbers beside published tables)."""
+        return None
+
+    def normalized_score(self, returns, reference: str = "ours") -> np.ndarray:
+        if reference == "ours":
+            return self.reference_returns.normalize(returns)
+        if reference == "d4rl":
+            ref = self.d4rl_reference_returns
+            if ref is None:
+                raise ValueError(f"task {self.name!r} has no D4RL reference returns")
+            return ref.normalize(returns)
+        raise ValueError(f"unknown reference {reference!r}; known: ours, d4rl")
+
+    def describe(self) -> str:
+        """One line for `activerl data list`."""
+        return f"{self.name}: {self.family}, horizon {self.horizon}"
