@@ -8,10 +8,19 @@ whose `config` is a static field, so `update(state, batch, key)` needs nothing e
     train(state, buffer: BufferArrays, n_steps, key) -> (state, metrics)
                                                               n_steps updates in lax.scan
     act(state, obs [B, obs], key=None, deterministic=True) -> actions [B, act]
-    sample_actions(state, obs [B, obs], M, key) -> [B, M, act]   candidates for exploration
+    sample_actions(state, obs [B, obs], M, key, noise_scale) -> [B, M, act]
+                                                              exploration candidates: the
+                                                              policy's own samples for
+                                                              stochastic actors (noise_scale
+                                                              ignored), pi(s) + noise_scale *
+                                                              N(0, I) for deterministic ones;
+                                                              clipped to the action bounds
     exploration_action(state, obs [B, obs], key) -> [B, act]     the algorithm's usual
                                                               exploration (e.g. TD3 noise)
     begin_finetune(state, total_steps) -> state               start the fine-tuning schedule
+                                                              (TD3+BC: the BC weight decays
+                                                              smoothly by 5x over total_steps
+                                                              updates; others: unchanged)
     save(state, path) / load(path) -> state
 
 Every function that may be jitted takes the state first; seeds vectorise with `jax.vmap`
