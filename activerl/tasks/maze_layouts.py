@@ -101,7 +101,7 @@ class MazeLayout:
 
     def in_wall(self, xy, radius: float = 0.0) -> np.ndarray:
         """True where a ball of `radius` centred at xy overlaps a wall cell or leaves the maze."""
-        p = np.atleast_2d(np.asarray(xy, dtype=np.float64))
+        p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)  # any [..., 2] input
         w = self.walls
         nrows, ncols = self.shape
         hit = np.zeros(len(p), bool)
