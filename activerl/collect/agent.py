@@ -1,0 +1,206 @@
+"""The active agent mu = (I, pi, beta) behind an ask/tell interface.
+
+The same object drives the simulator `Collector` and settings without a simulator (a clinic
+choosing the next patient, a robot operator): you ask where to start, which action to take
+and whether to stop, and you tell it what happened.
+
+    agent = ActiveAgent(AgentConfig(), learner, learner_state, model, model_state, buffer, seed=0)
+    i = agent.propose_start(candidate_observations)     # I: index of the chosen candidate
+    obs = candidate_observations[i]
+    steps = 0
+    while not agent.should_stop(obs, steps):            # beta
+        action = agent.propose_action(obs)              # pi
+        next_obs, reward, terminal = run_the_trial(action)
+        agent.observe(obs, action, reward, next_obs, terminal, timeout=False)
+        obs, steps = next_obs, steps + 1
+    agent.refit()                                       # new data -> buffer -> models, threshold
+
+Randomness comes from `seed` and can be re-derived per epoch with `reseed`, so an experiment
+that resumes from a checkpoint draws exactly what an uninterrupted one would.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from activerl.collect.config import AgentConfig
+from activerl.datasets.replay_buffer import ReplayBuffer
+from activerl.datasets.transitions import Transitions
+from activerl.learners.protocol import LearnerDef
+from activerl.uncertainty.protocol import UncertaintyDef
+
+
+@functools.cache
+def _scoring_functions(learner: LearnerDef, model: UncertaintyDef, num_actions: int, noise_scale: float):
+    """Jitted per-step functions, compiled once per (learner, model, M, beta)."""
+
+    @jax.jit
+    def policy_action(learner_state, obs):  # obs [obs_dim] -> [act_dim]
+        return learner.act(learner_state, obs[None], None, True)[0]
+
+    @jax.jit
+    def noisy_policy_action(learner_state, obs, key):
+        return learner.exploration_action(learner_state, obs[None], key)[0]
+
+    @jax.jit
+    def most_uncertain_action(learner_state, model_state, obs, key):
+        # [1, M, act_dim]
+        candidates = learner.sample_actions(learner_state, obs[None], num_actions, key, noise_scale)
+        scores = model.pair_uncertainty(model_state, obs[None], candidates)[0]  # [M]
+        return candidates[0, jnp.argmax(scores)]
+
+    @jax.jit
+    def state_uncertainty(model_state, obs_batch):  # [B, obs_dim] -> [B]
+        return model.state_uncertainty(model_state, obs_batch)
+
+    return policy_action, noisy_policy_action, most_uncertain_action, state_uncertainty
+
+
+class ActiveAgent:
+    def __init__(self, config: AgentConfig, learner: LearnerDef, learner_state, model: UncertaintyDef,
+                 model_state, buffer: ReplayBuffer, seed: int, action_low=-1.0, action_high=1.0):
+        config.validate()
+        self.config = config
+        self.learner, self.learner_state = learner, learner_state
+        self.model, self.model_state = model, model_state
+        self.buffer = buffer
+        self.action_low = np.broadcast_to(np.asarray(action_low, np.float32), (buffer.act_dim,))
+        self.action_high = np.broadcast_to(np.asarray(action_high, np.float32), (buffer.act_dim,))
+        (self._policy_action, self._noisy_policy_action, self._most_uncertain_action,
+         self._state_uncertainty) = _scoring_functions(
+            learner, model, config.num_action_samples, float(config.noise_scale))
+        self.threshold = float("-inf")
+        self.last_state_uncertainty = float("nan")
+        self.last_action_explored = False
+        self._pending: list[tuple] = []
+        self.reseed(seed)
+
+    # --- randomness ---
+    def reseed(self, *entropy: int) -> None:
+        """Derive all of the agent's randomness from the given integers (e.g. seed, epoch)."""
+        seq = np.random.SeedSequence([int(e) for e in entropy])
+        self.rng = np.random.default_rng(seq)
+        self._key = jax.random.PRNGKey(int(seq.generate_state(1)[0]))
+
+    def _next_key(self) -> jax.Array:
+        self._key, key = jax.random.split(self._key)
+        return key
+
+    # --- models ---
+    def set_models(self, learner_state=None, model_state=None) -> None:
+        if learner_state is not None:
+            self.learner_state = learner_state
+        if model_state is not None:
+            self.model_state = model_state
+
+    def state_uncertainties(self, observations: np.ndarray, chunk: int = 8192) -> np.ndarray:
+        obs = np.asarray(observations, np.float32)
+        out = [np.asarray(self._state_uncertainty(self.model_state, obs[i:i + chunk]))
+               for i in range(0, len(obs), chunk)]
+        return np.concatenate(out) if out else np.zeros(0, np.float32)
+
+    def fit_threshold(self) -> float:
+        """Threshold = a percentile of the uncertainties of the agent's own states (its buffer:
+        offline data plus what it collected), never of data it does not have."""
+        n = self.buffer.size
+        if n == 0:
+            self.threshold = float("-inf")
+            return self.threshold
+        k = min(n, self.config.threshold_sample_size)
+        idx = np.sort(self.rng.choice(n, size=k, replace=False))
+        scores = self.state_uncertainties(self.buffer.observations[idx])
+        self.threshold = float(np.percentile(scores, self.config.threshold_percentile))
+        return self.threshold
+
+    # --- ask ---
+    def propose_start(self, candidates: np.ndarray) -> int:
+        """I: the index of the candidate state to start from."""
+        candidates = np.asarray(candidates, np.float32)
+        if candidates.ndim != 2 or len(candidates) == 0:
+            raise ValueError(f"Expect candidates of shape [N >= 1, obs_dim], actually: {candidates.shape}")
+        if self.config.start == "active":
+            return int(np.argmax(self.state_uncertainties(candidates)))
+        return int(self.rng.integers(len(candidates)))
+
+    def propose_action(self, obs: np.ndarray) -> np.ndarray:
+        """pi: the action to execute in `obs`."""
+        obs = jnp.asarray(obs, jnp.float32)
+        rule = self.config.exploration
+        self.last_action_explored = False
+        if rule == "random":
+            self.last_action_explored = True
+            return self.rng.uniform(self.action_low, self.action_high).astype(np.float32)
+        if rule == "policy":
+            action = self._noisy_policy_action(self.learner_state, obs, self._next_key())
+        # Note: Algorithm 2 in the appendix writes `if epsilon <= Uniform(0, 1)`, which would
+        # explore with probability 1 - epsilon; the text says "with probability epsilon", as here.
+        elif self.rng.random() < self.config.epsilon:
+            self.last_action_explored = True
+            action = self._most_uncertain_action(self.learner_state, self.model_state, obs, self._next_key())
+        else:
+            action = self._policy_action(self.learner_state, obs)
+        action = np.asarray(action, np.float32)
+        if not np.all(np.isfinite(action)):
+            raise FloatingPointError(f"non-finite action {action} proposed in state {np.asarray(obs)}")
+        return np.clip(action, self.action_low, self.action_high)
+
+    def should_stop(self, obs: np.ndarray, steps_taken: int) -> bool:
+        """beta: stop once the state is known, after at least `min_trajectory_steps` steps; also
+        at the per-trajectory cap. (Terminal states and the horizon are the caller's to see.)"""
+        self.last_state_uncertainty = float(self.state_uncertainties(np.asarray(obs)[None])[0])
+        cap = self.config.max_trajectory_steps
+        if cap is not None and steps_taken >= cap:
+            return True
+        if self.config.termination == "horizon" or steps_taken < self.config.min_trajectory_steps:
+            return False
+        return self.last_state_uncertainty < self.threshold
+
+    # --- tell ---
+    def observe(self, obs, action, reward, next_obs, terminal: bool, timeout: bool) -> None:
+        """Record one observed transition; `refit` moves recorded transitions into the buffer."""
+        self._pending.append((np.asarray(obs, np.float32), np.asarray(action, np.float32), float(reward),
+                              np.asarray(next_obs, np.float32), bool(terminal), bool(timeout)))
+
+    def take_pending(self, first_episode_id: int) -> Transitions:
+        """The recorded transitions as arrays (episode ids from the done flags), clearing them."""
+        rows, self._pending = self._pending, []
+        n = len(rows)
+        obs_dim, act_dim = self.buffer.obs_dim, self.buffer.act_dim
+        if n == 0:
+            z = np.zeros
+            return Transitions(z((0, obs_dim), np.float32), z((0, act_dim), np.float32), z(0, np.float32),
+                               z((0, obs_dim), np.float32), z(0, bool), z(0, bool), z(0, np.int64))
+        terminals = np.array([r[4] for r in rows])
+        timeouts = np.array([r[5] for r in rows])
+        ends = terminals | timeouts
+        episode_ids = first_episode_id + np.concatenate([[0], np.cumsum(ends[:-1])]).astype(np.int64)
+        return Transitions(
+            observations=np.stack([r[0] for r in rows]), actions=np.stack([r[1] for r in rows]),
+            rewards=np.array([r[2] for r in rows], np.float32),
+            next_observations=np.stack([r[3] for r in rows]), terminals=terminals, timeouts=timeouts,
+            episode_ids=episode_ids, source="<collected>",
+        )
+
+    def refit(self, model_steps: int = 1000, learner_steps: int = 0) -> dict:
+        """Move recorded transitions into the buffer, refit the uncertainty model (and, if asked,
+        train the policy), then recompute the threshold. Returns a few statistics."""
+        first_id = int(self.buffer.episode_ids[: self.buffer.size].max() + 1) if self.buffer.size else 0
+        new = self.take_pending(first_id)
+        stats = {"new_transitions": len(new)}
+        if len(new):
+            self.buffer.add(new, mark_recent=True)
+            stats["new_uncertainty_before"] = float(self.state_uncertainties(new.observations).mean())
+        arrays = self.buffer.arrays()
+        if model_steps > 0:
+            self.model_state, _ = self.model.fit(self.model_state, arrays, model_steps, self._next_key())
+        if learner_steps > 0:
+            self.learner_state, _ = self.learner.train(self.learner_state, arrays, learner_steps,
+                                                       self._next_key())
+        if len(new):
+            stats["new_uncertainty_after"] = float(self.state_uncertainties(new.observations).mean())
+        stats["threshold"] = self.fit_threshold()
+        return stats

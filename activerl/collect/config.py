@@ -1,0 +1,80 @@
+"""The active agent's knobs: mu = (I, pi, beta) of the paper, one frozen dataclass."""
+
+from __future__ import annotations
+
+import dataclasses
+
+START_RULES = ("active", "random", "rho")
+EXPLORATION_RULES = ("uncertainty", "policy", "random")
+TERMINATION_RULES = ("uncertainty", "horizon")
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentConfig:
+    # I: "active" starts at the most uncertain of `num_candidates` states drawn from rho-hat
+    # (the paper), "random" at a random one of them, "rho" from the original reset.
+    start: str = "active"
+    # N: candidate initial states drawn from rho-hat for each trajectory.
+    num_candidates: int = 20
+    # pi: "uncertainty" = epsilon-greedy uncertainty exploration (the paper); "policy" = the
+    # offline policy with its algorithm's usual exploration noise; "random" = uniform actions.
+    exploration: str = "uncertainty"
+    # Probability of taking the most uncertain of the M candidate actions instead of pi(s).
+    epsilon: float = 0.5
+    # M: candidate actions scored per exploratory step.
+    num_action_samples: int = 256
+    # beta of the paper: scale of the Gaussian added to a deterministic policy's action to
+    # make candidates (stochastic actors sample their own distribution instead).
+    noise_scale: float = 0.3
+    # beta (termination): "uncertainty" stops a trajectory once its state is known
+    # (uncertainty below the threshold); "horizon" runs to the task horizon.
+    termination: str = "uncertainty"
+    # The threshold is this percentile of the state uncertainties of the agent's own data
+    # (offline data plus everything collected), recomputed after every refit.
+    threshold_percentile: float = 60.0
+    # States subsampled from the agent's data to estimate that percentile.
+    threshold_sample_size: int = 20_000
+    # A trajectory always runs at least this many steps before the threshold may stop it, so
+    # the collector makes progress even when every candidate is already known.
+    min_trajectory_steps: int = 10
+    # Cap on one trajectory's length (the reference code uses 200); None = task horizon.
+    max_trajectory_steps: int | None = 200
+
+    def validate(self) -> None:
+        """Raise a ValueError naming the first bad field."""
+        if self.start not in START_RULES:
+            raise ValueError(f"unknown start rule {self.start!r}; known: {', '.join(START_RULES)}")
+        if self.exploration not in EXPLORATION_RULES:
+            raise ValueError(
+                f"unknown exploration {self.exploration!r}; known: {', '.join(EXPLORATION_RULES)}"
+            )
+        if self.termination not in TERMINATION_RULES:
+            raise ValueError(
+                f"unknown termination {self.termination!r}; known: {', '.join(TERMINATION_RULES)}"
+            )
+        if not 0.0 <= self.epsilon <= 1.0:
+            raise ValueError(f"Expect `epsilon` in [0, 1], actually: {self.epsilon}")
+        if self.num_candidates < 1:
+            raise ValueError(f"Expect `num_candidates` >= 1, actually: {self.num_candidates}")
+        if self.num_action_samples < 1:
+            raise ValueError(f"Expect `num_action_samples` >= 1, actually: {self.num_action_samples}")
+        if self.noise_scale < 0:
+            raise ValueError(f"Expect `noise_scale` >= 0, actually: {self.noise_scale}")
+        if not 0.0 <= self.threshold_percentile <= 100.0:
+            raise ValueError(
+                f"Expect `threshold_percentile` in [0, 100], actually: {self.threshold_percentile}"
+            )
+        if self.min_trajectory_steps < 1:
+            raise ValueError(
+                f"Expect `min_trajectory_steps` >= 1 (a trajectory must spend budget), "
+                f"actually: {self.min_trajectory_steps}"
+            )
+        if self.max_trajectory_steps is not None and self.max_trajectory_steps < self.min_trajectory_steps:
+            raise ValueError(
+                f"Expect `max_trajectory_steps` >= `min_trajectory_steps` ({self.min_trajectory_steps}), "
+                f"actually: {self.max_trajectory_steps}"
+            )
+        if self.threshold_sample_size < 1:
+            raise ValueError(
+                f"Expect `threshold_sample_size` >= 1, actually: {self.threshold_sample_size}"
+            )
