@@ -1,0 +1,140 @@
+"""An experiment fully described by one frozen config, saved as `config.json` with the run.
+
+Nested configs are stored as {"type": name, "params": {...}} so they can be rebuilt through
+the learner and uncertainty-model registries.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import typing
+
+from activerl.collect.config import AgentConfig
+from activerl.experiment.methods import get_method, make_agent_config
+from activerl.experiment.protocols import epochs_for, get_protocol
+from activerl.learners.protocol import get_learner
+from activerl.uncertainty.protocol import get_uncertainty_model
+
+
+@dataclasses.dataclass(frozen=True)
+class ExperimentConfig:
+    task: str  # registry name, e.g. "maze2d-large-hard"
+    method: str  # a preset of `activerl.experiment.methods`
+    learner: str  # "td3bc", "iql", "cql", "bc"
+    seed: int  # seeds the learner, the models, the agent and the evaluation resets
+    protocol: str  # the preset the numbers below came from ("cpu", "paper", or "custom")
+    epochs: int  # E: collect-train-refit-evaluate rounds
+    steps_per_epoch: int  # X: environment steps collected per epoch (exactly)
+    offline_steps: int  # learner gradient steps in the offline phase
+    learner_steps_per_epoch: int  # Y: learner gradient steps after each epoch's collection
+    model: str  # uncertainty model the agent scores with
+    model_fit_steps: int  # its training steps in the offline phase
+    model_refit_steps: int  # its training steps after each epoch
+    refit_recent_fraction: float  # share of each refit batch drawn from the newest epoch
+    eval_episodes: int  # evaluation episodes from rho per epoch
+    agent: AgentConfig
+    learner_config: typing.Any  # the learner's own frozen config
+    model_config: typing.Any  # the uncertainty model's own frozen config
+    num_samples: int | None = None  # size of the task's generated full dataset (None: default)
+    dataset_seed: int = 0  # seed of the generated dataset (shared by every experiment seed)
+    train_chunk: int = 5000  # gradient steps per jitted call (progress granularity)
+
+    def validate(self) -> None:
+        get_method(self.method)
+        for name in ("epochs", "steps_per_epoch"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"Expect `{name}` to be positive, actually: {getattr(self, name)}")
+        for name in ("offline_steps", "learner_steps_per_epoch", "model_fit_steps", "model_refit_steps"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"Expect `{name}` >= 0, actually: {getattr(self, name)}")
+        if self.eval_episodes <= 0:
+            raise ValueError(f"Expect `eval_episodes` to be positive, actually: {self.eval_episodes}")
+        if not 0.0 <= self.refit_recent_fraction <= 1.0:
+            raise ValueError(
+                f"Expect `refit_recent_fraction` in [0, 1], actually: {self.refit_recent_fraction}"
+            )
+        if self.train_chunk <= 0:
+            raise ValueError(f"Expect `train_chunk` to be positive, actually: {self.train_chunk}")
+        self.agent.validate()
+
+    @property
+    def total_budget(self) -> int:
+        return self.epochs * self.steps_per_epoch if get_method(self.method).collects else 0
+
+    # --- serialisation ---
+    def to_dict(self) -> dict:
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        d["agent"] = dataclasses.asdict(self.agent)
+        d["learner_config"] = {"type": self.learner, "params": dataclasses.asdict(self.learner_config)}
+        d["model_config"] = {"type": self.model, "params": dataclasses.asdict(self.model_config)}
+        return d
+
+    @staticmethod
+    def from_dict(d: dict) -> ExperimentConfig:
+        d = dict(d)
+        d["agent"] = AgentConfig(**d["agent"])
+        d["learner_config"] = _rebuild(get_learner(d["learner_config"]["type"]).config_cls,
+                                       d["learner_config"]["params"])
+        d["model_config"] = _rebuild(get_uncertainty_model(d["model_config"]["type"]).config_cls,
+                                     d["model_config"]["params"])
+        cfg = ExperimentConfig(**d)
+        cfg.validate()
+        return cfg
+
+    def offline_key(self, part: str) -> str:
+        """A short hash of what the offline learner ("learner") or model ("model") depends on."""
+        common = {"task": self.task, "num_samples": self.num_samples, "dataset_seed": self.dataset_seed,
+                  "seed": self.seed}
+        if part == "learner":
+            spec = {**common, "learner": self.learner, "config": dataclasses.asdict(self.learner_config),
+                    "steps": self.offline_steps, "eval_episodes": self.eval_episodes}
+        else:
+            spec = {**common, "model": self.model, "config": dataclasses.asdict(self.model_config),
+                    "steps": self.model_fit_steps}
+        return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:10]
+
+
+def _rebuild(cls, params: dict):
+    fields = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(params) - fields
+    if unknown:
+        raise ValueError(f"{cls.__name__} has no field(s) {sorted(unknown)}; known: {sorted(fields)}")
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in params.items()})
+
+
+def make_config(task: str, method: str, learner: str = "td3bc", seed: int = 0, protocol: str = "cpu",
+                agent_overrides: dict | None = None, learner_overrides: dict | None = None,
+                model_overrides: dict | None = None, **overrides) -> ExperimentConfig:
+    """The config of one run from presets; `overrides` replace top-level fields (e.g. epochs)."""
+    from activerl.tasks import get_task  # tasks import gymnasium; keep config import light
+
+    m = get_method(method)
+    p = get_protocol(protocol)
+    ldef = get_learner(learner)
+    task_obj = get_task(task)
+    model_name = overrides.pop("model", m.model)
+    mdef = get_uncertainty_model(model_name)
+    model_params = dict(model_overrides or {})
+    if m.metric is not None:
+        model_params.setdefault("metric", m.metric)
+    if learner not in p.learner_steps_per_epoch:
+        raise ValueError(f"protocol {protocol!r} has no Y for learner {learner!r}")
+    fields = dict(
+        task=task, method=method, learner=learner, seed=seed, protocol=protocol,
+        epochs=epochs_for(p, task, task_obj.family), steps_per_epoch=p.steps_per_epoch,
+        offline_steps=p.offline_steps, learner_steps_per_epoch=p.learner_steps_per_epoch[learner],
+        model=model_name, model_fit_steps=p.model_fit_steps, model_refit_steps=p.model_refit_steps,
+        refit_recent_fraction=p.refit_recent_fraction, eval_episodes=p.eval_episodes,
+        agent=make_agent_config(m, task_obj.family, ldef.stochastic, **(agent_overrides or {})),
+        learner_config=ldef.config_cls(**(learner_overrides or {})),
+        model_config=mdef.config_cls(**model_params),
+    )
+    unknown = set(overrides) - set(fields) - {"num_samples", "dataset_seed", "train_chunk"}
+    if unknown:
+        raise ValueError(f"unknown experiment field(s) {sorted(unknown)}")
+    fields.update(overrides)
+    cfg = ExperimentConfig(**fields)
+    cfg.validate()
+    return cfg

@@ -1,0 +1,241 @@
+"""Algorithm 2 of the paper's appendix as one loop; every method is a preset of it.
+
+    offline phase (cached, shared by every method with the same task, learner and seed):
+        train the learner N_offline steps and fit the uncertainty model on the offline data
+    for epoch = 1..E:
+        collect exactly X transitions with the active agent mu = (I, pi, beta)
+        append them to the buffer
+        train the learner Y more steps on the augmented data (TD3+BC: BC weight decays)
+        refit the uncertainty model (a share of each batch from the newest data)
+        evaluate from rho, log one metrics line, checkpoint
+
+All randomness of epoch e derives from (seed, e), so a run resumed from the checkpoint of epoch
+e - 1 computes exactly what an uninterrupted run does.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from activerl.collect.agent import ActiveAgent
+from activerl.collect.collector import Collector
+from activerl.datasets.replay_buffer import BufferArrays, ReplayBuffer
+from activerl.datasets.transitions import DataSpec, Transitions
+from activerl.experiment.config import ExperimentConfig
+from activerl.experiment.evaluation import evaluate
+from activerl.experiment.methods import get_method
+from activerl.experiment.progress import NullProgress
+from activerl.experiment.run_dir import RunDir, offline_path, run_path
+from activerl.files import atomic_write_json, read_json
+from activerl.learners.protocol import get_learner
+from activerl.tasks import get_task
+from activerl.uncertainty.protocol import get_uncertainty_model
+
+# Purposes folded into the per-(seed, epoch) key, so no two uses share random numbers.
+_LEARNER_INIT, _LEARNER_TRAIN, _MODEL_INIT, _MODEL_FIT = range(4)
+
+
+def _key(seed: int, epoch: int, purpose: int) -> jax.Array:
+    return jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(seed), epoch), purpose)
+
+
+def _chunks(total: int, chunk: int) -> list[int]:
+    return [chunk] * (total // chunk) + ([total % chunk] if total % chunk else [])
+
+
+def _train_in_chunks(train_fn, state, arrays: BufferArrays, n_steps: int, key, chunk: int, progress):
+    """`train_fn(state, arrays, n, key)` in chunks of `chunk` steps (one compile per chunk size);
+    returns the state and the mean of each metric over the last chunk."""
+    last = {}
+    for i, n in enumerate(_chunks(n_steps, chunk)):
+        state, metrics = train_fn(state, arrays, n, jax.random.fold_in(key, i))
+        last = {k: float(np.mean(np.asarray(v))) for k, v in metrics.items()}
+        progress.advance(n)
+    return state, last
+
+
+def _scores(task, returns: np.ndarray) -> dict:
+    ours = task.normalized_score(returns)
+    out = {"return_mean": float(returns.mean()), "return_std": float(returns.std()),
+           "score_mean": float(ours.mean()), "score_std": float(ours.std()),
+           "scores": [float(x) for x in ours]}
+    if task.d4rl_reference_returns is not None:
+        d4rl = task.normalized_score(returns, reference="d4rl")
+        out.update(score_d4rl_mean=float(d4rl.mean()), score_d4rl_std=float(d4rl.std()))
+    return out
+
+
+def _spec_for(task, offline: Transitions) -> DataSpec:
+    env = task.make_env()
+    low, high = env.action_space.low, env.action_space.high
+    env.close()
+    spec = DataSpec.from_transitions(offline)
+    return dataclasses.replace(spec, action_low=tuple(float(x) for x in low),
+                               action_high=tuple(float(x) for x in high))
+
+
+def offline_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataSpec, runs_root: Path,
+                  progress) -> tuple:
+    """Offline learner, its evaluation and the offline uncertainty model, from the shared cache or
+    trained now and cached."""
+    learner, model = get_learner(cfg.learner), get_uncertainty_model(cfg.model)
+    arrays = None
+
+    ldir = offline_path(runs_root, cfg.task, "learner", cfg.learner, cfg.offline_key("learner"))
+    if (ldir / "evaluation.json").is_file():
+        learner_state = learner.load(ldir / "learner.msgpack")
+        evaluation = read_json(ldir / "evaluation.json")
+    else:
+        arrays = ReplayBuffer.from_transitions(offline).arrays()
+        learner_state = learner.init(_key(cfg.seed, 0, _LEARNER_INIT), spec, cfg.learner_config)
+        progress.phase("offline: training the learner", cfg.offline_steps)
+        t0 = time.time()
+        learner_state, train_metrics = _train_in_chunks(
+            learner.train, learner_state, arrays, cfg.offline_steps, _key(cfg.seed, 0, _LEARNER_TRAIN),
+            cfg.train_chunk, progress)
+        train_time = time.time() - t0
+        progress.phase("offline: evaluating", 1)
+        returns = evaluate(task, learner, learner_state, cfg.eval_episodes, seed=_eval_seed(cfg.seed, 0))
+        evaluation = {**_scores(task, returns), "learner_metrics": train_metrics,
+                      "wall_train_s": train_time}
+        learner.save(learner_state, ldir / "learner.msgpack")
+        atomic_write_json(ldir / "evaluation.json", evaluation)
+
+    mdir = offline_path(runs_root, cfg.task, "model", cfg.model, cfg.offline_key("model"))
+    if (mdir / "model.msgpack").is_file():
+        model_state = model.load(mdir / "model.msgpack")
+    else:
+        arrays = arrays if arrays is not None else ReplayBuffer.from_transitions(offline).arrays()
+        model_state = model.init(_key(cfg.seed, 0, _MODEL_INIT), spec, cfg.model_config)
+        progress.phase(f"offline: fitting the {cfg.model} model", cfg.model_fit_steps)
+        model_state, _ = _train_in_chunks(model.fit, model_state, arrays, cfg.model_fit_steps,
+                                          _key(cfg.seed, 0, _MODEL_FIT), cfg.train_chunk, progress)
+        model.save(model_state, mdir / "model.msgpack")
+    return learner_state, evaluation, model_state
+
+
+def _eval_seed(seed: int, epoch: int) -> int:
+    return 1_000_003 * (seed + 1) + epoch
+
+
+def _with_recent_fraction(model_state, fraction: float):
+    return model_state.replace(config=dataclasses.replace(model_state.config, recent_fraction=fraction))
+
+
+def _collection_summary(new: Transitions, records) -> dict:
+    reasons = collections.Counter(r.stop_reason for r in records)
+    return {
+        "trajectories": len(records),
+        "trajectory_length_mean": float(np.mean([r.length for r in records])),
+        "stop_reasons": dict(sorted(reasons.items())),
+        "explored_fraction": float(sum(r.explored_steps for r in records) / max(len(new), 1)),
+        "start_uncertainty_mean": float(np.nanmean([r.start_uncertainty for r in records])),
+        "collected_reward_sum": float(new.rewards.sum()),
+        "collected_rewarding_fraction": float((new.rewards > 0).mean()),
+    }
+
+
+def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = False,
+                   progress=None) -> list[dict]:
+    """Run (or resume) one experiment; returns its metrics lines."""
+    cfg.validate()
+    progress = progress or NullProgress()
+    runs_root = Path(runs_root)
+    run = RunDir(run_path(runs_root, cfg.task, cfg.learner, cfg.method, cfg.seed))
+    if run.config_path.exists():
+        stored = run.read_config()
+        if not resume:
+            raise FileExistsError(f"{run.root} already holds a run; pass --resume to continue it, "
+                                  "or choose another runs directory")
+        current = ExperimentConfig.from_dict(stored)
+        if current != cfg:
+            diff = [k for k in stored if stored[k] != cfg.to_dict().get(k)]
+            raise ValueError(f"{run.config_path} was written by a different config (fields {diff}); "
+                             "resume with the same settings or use another runs directory")
+    run.write_config(cfg.to_dict())
+
+    task = get_task(cfg.task, num_samples=cfg.num_samples, seed=cfg.dataset_seed)
+    learner, model = get_learner(cfg.learner), get_uncertainty_model(cfg.model)
+    offline = task.offline_dataset()
+    spec = _spec_for(task, offline)
+    learner_state, offline_eval, model_state = offline_phase(cfg, task, offline, spec, runs_root, progress)
+
+    checkpoint = run.latest_checkpoint() if resume else None
+    if checkpoint is not None:
+        learner_state = learner.load(checkpoint / "learner.msgpack")
+        model_state = model.load(checkpoint / "model.msgpack")
+        buffer = ReplayBuffer.load(checkpoint / "buffer.npz")
+        state = read_json(checkpoint / "state.json")
+        start_epoch, env_steps = int(state["epoch"]), int(state["env_steps"])
+        run.truncate_metrics(start_epoch)
+    else:
+        buffer = ReplayBuffer.from_transitions(offline, extra_capacity=cfg.total_budget)
+        start_epoch, env_steps = 0, 0
+        run.write_metrics([{"epoch": 0, "env_steps": 0, **{k: v for k, v in offline_eval.items()
+                                                          if not k.startswith("wall_")}}])
+    progress.status(epoch=start_epoch, env_steps=env_steps,
+                    score=f"{run.read_metrics()[-1]['score_mean']:.1f}")
+    if not get_method(cfg.method).collects:
+        return run.read_metrics()
+
+    agent = ActiveAgent(cfg.agent, learner, learner_state, model, model_state, buffer, seed=cfg.seed,
+                        action_low=spec.action_low, action_high=spec.action_high)
+    env = task.make_env()
+    collector = Collector(task, env, agent)
+    total_learner_steps = cfg.epochs * cfg.learner_steps_per_epoch
+    for epoch in range(start_epoch + 1, cfg.epochs + 1):
+        t0 = time.time()
+        agent.reseed(cfg.seed, epoch)
+        agent.set_models(learner_state, model_state)
+        threshold = agent.fit_threshold()
+
+        progress.phase(f"epoch {epoch}/{cfg.epochs}: collecting", 1)
+        first_id = int(buffer.episode_ids[: buffer.size].max()) + 1 if buffer.size else 0
+        new, records = collector.collect(cfg.steps_per_epoch, first_episode_id=first_id)
+        buffer.add(new, mark_recent=True)
+        env_steps += len(new)
+        progress.advance(1)
+        t_collect = time.time() - t0
+
+        if epoch == 1:
+            learner_state = learner.begin_finetune(learner_state, total_learner_steps)
+        arrays = buffer.arrays()
+        progress.phase(f"epoch {epoch}/{cfg.epochs}: training", cfg.learner_steps_per_epoch)
+        learner_state, learner_metrics = _train_in_chunks(
+            learner.train, learner_state, arrays, cfg.learner_steps_per_epoch,
+            _key(cfg.seed, epoch, _LEARNER_TRAIN), cfg.train_chunk, progress)
+
+        uncertainty_before = float(agent.state_uncertainties(new.observations).mean())
+        progress.phase(f"epoch {epoch}/{cfg.epochs}: refitting {cfg.model}", cfg.model_refit_steps)
+        model_state = _with_recent_fraction(model_state, cfg.refit_recent_fraction)
+        model_state, model_metrics = _train_in_chunks(
+            model.fit, model_state, arrays, cfg.model_refit_steps, _key(cfg.seed, epoch, _MODEL_FIT),
+            cfg.train_chunk, progress)
+        agent.set_models(learner_state, model_state)
+        uncertainty_after = float(agent.state_uncertainties(new.observations).mean())
+
+        progress.phase(f"epoch {epoch}/{cfg.epochs}: evaluating", 1)
+        returns = evaluate(task, learner, learner_state, cfg.eval_episodes, seed=_eval_seed(cfg.seed, epoch))
+        line = {
+            "epoch": epoch, "env_steps": env_steps, **_scores(task, returns),
+            **_collection_summary(new, records),
+            "threshold": threshold,
+            "new_uncertainty_before_refit": uncertainty_before,
+            "new_uncertainty_after_refit": uncertainty_after,
+            "buffer_size": buffer.size,
+            "learner_metrics": learner_metrics, "model_metrics": model_metrics,
+            "wall_collect_s": t_collect, "wall_epoch_s": time.time() - t0,
+        }
+        run.save_collected(epoch, new, [r.to_dict() for r in records])
+        run.append_metrics(line)
+        run.save_checkpoint(epoch, learner, learner_state, model, model_state, buffer,
+                            {"env_steps": env_steps})
+        progress.status(epoch=epoch, env_steps=env_steps, score=f"{line['score_mean']:.1f}")
+    env.close()
+    return run.read_metrics()

@@ -1,0 +1,61 @@
+"""Named compute protocols. `paper` is the appendix; `cpu` keeps the paper's interaction
+budget (X = 5000 per epoch and its epoch counts) and cuts compute instead (offline steps, Y,
+model refits), because the budget of interactions is what the method is about."""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class Protocol:
+    name: str
+    offline_steps: int  # gradient steps of the offline phase
+    steps_per_epoch: int  # X: environment steps collected per epoch
+    learner_steps_per_epoch: dict[str, int]  # Y per learner
+    model_fit_steps: int  # uncertainty-model steps in the offline phase
+    model_refit_steps: int  # uncertainty-model steps after each epoch
+    refit_recent_fraction: float  # share of each refit batch drawn from the newest epoch
+    eval_episodes: int  # evaluation episodes from rho per epoch
+    epochs: dict[str, int]  # epochs per task group (see `epochs_for`)
+
+
+PROTOCOLS = {
+    "paper": Protocol(
+        name="paper",
+        offline_steps=1_000_000,
+        steps_per_epoch=5000,
+        learner_steps_per_epoch={"td3bc": 25_000, "iql": 50_000, "cql": 25_000, "bc": 25_000},
+        model_fit_steps=50_000,  # the paper is silent; chosen
+        model_refit_steps=10_000,  # the paper is silent; chosen
+        refit_recent_fraction=0.5,
+        eval_episodes=50,
+        epochs={"maze2d-medium": 8, "maze2d-umaze": 8, "maze2d-large": 16, "locomotion": 10, "antmaze": 8},
+    ),
+    "cpu": Protocol(
+        name="cpu",
+        offline_steps=100_000,
+        steps_per_epoch=5000,
+        learner_steps_per_epoch={"td3bc": 5000, "iql": 10_000, "cql": 5000, "bc": 5000},
+        model_fit_steps=10_000,
+        model_refit_steps=2000,
+        refit_recent_fraction=0.5,
+        eval_episodes=20,
+        epochs={"maze2d-medium": 8, "maze2d-umaze": 8, "maze2d-large": 16, "locomotion": 10, "antmaze": 8},
+    ),
+}
+
+
+def get_protocol(name: str) -> Protocol:
+    if name not in PROTOCOLS:
+        raise ValueError(f"unknown protocol {name!r}; known: {', '.join(PROTOCOLS)}")
+    return PROTOCOLS[name]
+
+
+def epochs_for(protocol: Protocol, task_name: str, family: str) -> int:
+    for prefix in ("maze2d-umaze", "maze2d-medium", "maze2d-large"):
+        if task_name.startswith(prefix):
+            return protocol.epochs[prefix]
+    if family in protocol.epochs:
+        return protocol.epochs[family]
+    raise ValueError(f"protocol {protocol.name!r} has no epoch count for task {task_name!r} ({family})")

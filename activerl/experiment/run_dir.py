@@ -1,0 +1,134 @@
+"""The files of one run, and the shared offline-phase cache beside them.
+
+    <runs>/<task>/<learner>-<method>/seed<k>/
+        config.json            everything needed to rerun
+        metrics.jsonl          one line per epoch (epoch 0 = the offline policy)
+        collected/epoch_XXX.json   per-trajectory records (start, why it stopped, uncertainties)
+        collected/epoch_XXX.npz    the transitions collected that epoch
+        checkpoint/LATEST      name of the newest complete checkpoint directory
+        checkpoint/epoch_XXX/  learner, model, buffer, state.json
+        figures/
+    <runs>/<task>/_offline/learner-<name>-<hash>/   offline learner + its evaluation
+    <runs>/<task>/_offline/model-<name>-<hash>/     offline uncertainty model
+
+Every file is written atomically; a checkpoint counts only once LATEST names it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from activerl.datasets.replay_buffer import ReplayBuffer
+from activerl.datasets.transitions import FIELDS, Transitions
+from activerl.files import atomic_write_json, atomic_write_text, atomic_write_with, read_json
+
+
+def run_path(runs_root: str | Path, task: str, learner: str, method: str, seed: int) -> Path:
+    return Path(runs_root) / task / f"{learner}-{method}" / f"seed{seed}"
+
+
+def offline_path(runs_root: str | Path, task: str, part: str, name: str, key: str) -> Path:
+    return Path(runs_root) / task / "_offline" / f"{part}-{name}-{key}"
+
+
+def json_safe(obj):
+    """NaN/inf become null so metrics files are strict JSON."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return json_safe(obj.item())
+    return obj
+
+
+class RunDir:
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+        self.config_path = self.root / "config.json"
+        self.metrics_path = self.root / "metrics.jsonl"
+        self.collected_dir = self.root / "collected"
+        self.checkpoint_dir = self.root / "checkpoint"
+        self.figures_dir = self.root / "figures"
+
+    # --- config ---
+    def write_config(self, config_dict: dict) -> None:
+        atomic_write_json(self.config_path, json_safe(config_dict))
+
+    def read_config(self) -> dict:
+        return read_json(self.config_path)
+
+    # --- metrics ---
+    def read_metrics(self) -> list[dict]:
+        if not self.metrics_path.exists():
+            return []
+        lines = []
+        for i, line in enumerate(self.metrics_path.read_text().splitlines(), start=1):
+            if not line.strip():
+                continue
+            try:
+                lines.append(json.loads(line))
+            except json.JSONDecodeError as e:
+                raise ValueError(f"{self.metrics_path}: line {i} is not valid JSON: {e}") from e
+        return lines
+
+    def write_metrics(self, lines: list[dict]) -> None:
+        atomic_write_text(self.metrics_path, "".join(json.dumps(json_safe(x)) + "\n" for x in lines))
+
+    def append_metrics(self, line: dict) -> None:
+        # Rewritten whole (it is small), so a kill never leaves half a line behind.
+        self.write_metrics([*self.read_metrics(), line])
+
+    def truncate_metrics(self, last_epoch: int) -> None:
+        self.write_metrics([x for x in self.read_metrics() if x["epoch"] <= last_epoch])
+
+    # --- collected data ---
+    def save_collected(self, epoch: int, transitions: Transitions, records: list[dict]) -> None:
+        base = self.collected_dir / f"epoch_{epoch:03d}"
+        fields = {k: getattr(transitions, k) for k in (*FIELDS, "episode_ids")}
+        if transitions.sim_states is not None:
+            fields["sim_states"] = transitions.sim_states
+        atomic_write_with(base.with_suffix(".npz"), lambda p: np.savez_compressed(p, **fields))
+        atomic_write_json(base.with_suffix(".json"), json_safe({"epoch": epoch, "trajectories": records}))
+
+    def load_collected(self, epoch: int) -> Transitions:
+        path = (self.collected_dir / f"epoch_{epoch:03d}").with_suffix(".npz")
+        if not path.is_file():
+            raise FileNotFoundError(f"no collected transitions for epoch {epoch} at {path}")
+        z = np.load(path)
+        return Transitions(**{k: z[k] for k in z.files if k != "sim_states"},
+                           sim_states=z["sim_states"] if "sim_states" in z.files else None, source=str(path))
+
+    # --- checkpoints ---
+    def save_checkpoint(self, epoch: int, learner_def, learner_state, model_def, model_state,
+                        buffer: ReplayBuffer, state: dict) -> Path:
+        name = f"epoch_{epoch:03d}"
+        d = self.checkpoint_dir / name
+        if d.exists():
+            shutil.rmtree(d)
+        d.mkdir(parents=True)
+        learner_def.save(learner_state, d / "learner.msgpack")
+        model_def.save(model_state, d / "model.msgpack")
+        buffer.save(d / "buffer.npz")
+        atomic_write_json(d / "state.json", json_safe({"epoch": epoch, **state}))
+        atomic_write_text(self.checkpoint_dir / "LATEST", name + "\n")
+        for old in self.checkpoint_dir.glob("epoch_*"):
+            if old.name != name:
+                shutil.rmtree(old, ignore_errors=True)
+        return d
+
+    def latest_checkpoint(self) -> Path | None:
+        latest = self.checkpoint_dir / "LATEST"
+        if not latest.exists():
+            return None
+        d = self.checkpoint_dir / latest.read_text().strip()
+        if not (d / "state.json").is_file():
+            raise FileNotFoundError(f"{latest} names {d.name}, which is missing or incomplete")
+        return d
