@@ -8,8 +8,11 @@ What it does, in order:
   at the target cell. The greedy rollout from the ball's cell (at most 100 moves) gives the cells
   to visit; every cell but the target is jittered by -U(0, 0.2) in D4RL (row, col) coordinates.
 - Act: `clip(10 * (waypoint - position) - 1 * velocity, -1, 1)`. A waypoint counts as reached
-  within 0.1 of it at speed below 0.1, and the next one is taken; once the ball is within 0.1 of
-  the target cell's centre at speed below 0.1 the target is reached (and the controller holds it).
+  within 0.1 of it with a "speed" below 0.1, and the next one is taken; once the ball is within
+  0.1 of the target cell's centre with that speed below 0.1 the target is reached (and held).
+  Note: as in D4RL's code, that "speed" is the displacement since the previous control step
+  (`_waypoint_prev_loc - location`, about |v| * 0.01), not |v|: waypoints are passed without
+  stopping. After a replan the previous location is the start cell's centre, as in D4RL.
 Note: D4RL indexes the next waypoint past the end of the list if the ball drifts off a reached
 target; here the index stops at the last waypoint (the target).
 """
@@ -26,7 +29,7 @@ from activerl.tasks.maze_layouts import MazeLayout
 P_GAIN = 10.0
 D_GAIN = -1.0
 SOLVE_THRESHOLD = 0.1  # distance to a waypoint
-VELOCITY_THRESHOLD = 0.1  # speed below which a waypoint counts as reached
+VELOCITY_THRESHOLD = 0.1  # per-step displacement below which a waypoint counts as reached
 Q_ITERATIONS = 50
 Q_DISCOUNT = 0.99
 MAX_PATH_LENGTH = 100
@@ -99,6 +102,7 @@ class MazeExpert:
         self._waypoints: list[tuple[float, float]] = []
         self._index = 0
         self._target_xy = (0.0, 0.0)
+        self._prev_xy = (0.0, 0.0)
 
     def _new_target(self, x: float, y: float, target_cell: tuple[int, int]) -> None:
         start = tuple(int(v) for v in self.layout.xy_to_cell((x, y)))
@@ -114,6 +118,8 @@ class MazeExpert:
         self._index = 0
         self._target_cell = target_cell
         self._target_xy = (float(tx), float(ty))
+        sx, sy = self.layout.cell_to_xy(start)
+        self._prev_xy = (float(sx), float(sy))
 
     def step(self, x: float, y: float, vx: float, vy: float,
              target_cell: tuple[int, int]) -> tuple[float, float, bool]:
@@ -121,7 +127,7 @@ class MazeExpert:
         target_cell = (int(target_cell[0]), int(target_cell[1]))
         if target_cell != self._target_cell:
             self._new_target(x, y, target_cell)
-        speed = math.hypot(vx, vy)
+        speed = math.hypot(self._prev_xy[0] - x, self._prev_xy[1] - y)
         tx, ty = self._target_xy
         solved = math.hypot(x - tx, y - ty) < SOLVE_THRESHOLD and speed < VELOCITY_THRESHOLD
         wx, wy = (tx, ty) if solved else self._waypoints[self._index]
@@ -130,6 +136,7 @@ class MazeExpert:
         if (not solved and math.hypot(x - wx, y - wy) < SOLVE_THRESHOLD and speed < VELOCITY_THRESHOLD
                 and self._index < len(self._waypoints) - 1):
             self._index += 1
+        self._prev_xy = (x, y)
         return min(max(ax, -1.0), 1.0), min(max(ay, -1.0), 1.0), solved
 
     def act(self, obs, target_cell: tuple[int, int] | None = None) -> np.ndarray:
