@@ -1,0 +1,184 @@
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from activerl.collect import ActiveAgent, AgentConfig, Collector
+from activerl.datasets.replay_buffer import ReplayBuffer
+from tests.collect.fakes import LEARNER_STATE, MODEL_STATE, LineTask, line_learner, line_model
+
+
+def make_agent(task, config, seed=0, learner=None, model=None):
+    buffer = ReplayBuffer.from_transitions(task.offline_dataset(), extra_capacity=10_000)
+    return ActiveAgent(config, learner or line_learner(), LEARNER_STATE, model or line_model(), MODEL_STATE,
+                       buffer, seed=seed)
+
+
+def check_flags(t, records):
+    """Every trajectory ends with exactly one done flag, and only there."""
+    ends = np.flatnonzero(t.terminals | t.timeouts)
+    lengths = np.diff(np.concatenate([[-1], ends]))
+    assert ends[-1] == len(t) - 1
+    assert list(lengths) == [r.length for r in records]
+    assert not np.any(t.terminals & t.timeouts)
+    for r, end in zip(records, ends, strict=True):
+        assert t.terminals[end] == (r.stop_reason == "terminal")
+    # episode ids: constant within a trajectory, +1 across
+    assert np.array_equal(np.unique(t.episode_ids), np.arange(len(records)) + t.episode_ids[0])
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(budget=st.integers(1, 400), horizon=st.integers(1, 60), min_steps=st.integers(1, 15),
+       cap=st.one_of(st.none(), st.integers(15, 80)), percentile=st.floats(0, 100),
+       start=st.sampled_from(["active", "random", "rho"]), terminal=st.booleans())
+def test_budget_is_spent_exactly(budget, horizon, min_steps, cap, percentile, start, terminal):
+    task = LineTask(horizon=horizon, terminal_x=0.3 if terminal else None)
+    cfg = AgentConfig(start=start, epsilon=0.5, min_trajectory_steps=min_steps, max_trajectory_steps=cap,
+                      threshold_percentile=percentile, num_action_samples=8)
+    agent = make_agent(task, cfg)
+    agent.fit_threshold()
+    env = task.make_env()
+    t, records = Collector(task, env, agent).collect(budget, first_episode_id=7)
+    assert len(t) == budget
+    assert sum(r.length for r in records) == budget
+    assert all(r.length >= 1 for r in records)
+    assert env.resets == len(records)  # every trajectory began with a reset / reset_to
+    check_flags(t, records)
+    assert t.episode_ids[0] == 7
+    # the budget cut is a time-out, never a terminal
+    if records[-1].stop_reason == "budget":
+        assert t.timeouts[-1] and not t.terminals[-1]
+    for r in records:
+        limit = horizon if cap is None else min(horizon, cap)
+        assert r.length <= limit
+
+
+def test_active_start_is_the_argmax_of_state_uncertainty():
+    task = LineTask()
+    agent = make_agent(task, AgentConfig(start="active"))
+    candidates = np.array([[0.1], [0.9], [-0.5], [0.3]], np.float32)
+    assert agent.propose_start(candidates) == 1
+    # collector: each trajectory starts at the most uncertain (largest x) of its candidates
+    agent.reseed(3)
+    t, records = Collector(task, task.make_env(), agent).collect(60, 0)
+    for r in records:
+        assert r.start_uncertainty == pytest.approx(r.candidates_max_uncertainty, abs=1e-6)
+
+
+def test_random_start_is_not_always_the_argmax():
+    task = LineTask()
+    agent = make_agent(task, AgentConfig(start="random"))
+    candidates = np.linspace(-1, 1, 20)[:, None].astype(np.float32)
+    picks = {agent.propose_start(candidates) for _ in range(50)}
+    assert len(picks) > 5
+
+
+def test_trajectory_stops_once_state_uncertainty_falls_below_threshold():
+    # The policy pushes x down (drift -1), so uncertainty (= x) falls 0.1 per step from x = 0.9.
+    task = LineTask(pool=[0.9])
+    cfg = AgentConfig(start="active", epsilon=0.0, min_trajectory_steps=1, max_trajectory_steps=None)
+    agent = make_agent(task, cfg, learner=line_learner(drift=-1.0))
+    agent.threshold = 0.45
+    # x after k steps = 0.9 - 0.1 k: first below 0.45 at k = 5.
+    t, records = Collector(task, task.make_env(), agent).collect(50, 0)
+    assert records[0].stop_reason == "known" and records[0].length == 5
+    assert np.all(t.observations[:5, 0] >= 0.45 - 1e-6)
+    assert t.next_observations[4, 0] < 0.45
+    assert t.timeouts[4] and not t.terminals[4]
+
+
+def test_known_start_still_spends_min_steps():
+    # Every state is below the threshold: each trajectory runs exactly min_trajectory_steps.
+    task = LineTask(pool=[-0.9])
+    cfg = AgentConfig(epsilon=0.0, min_trajectory_steps=4, max_trajectory_steps=None)
+    agent = make_agent(task, cfg)
+    agent.threshold = 10.0
+    t, records = Collector(task, task.make_env(), agent).collect(22, 0)
+    assert [r.length for r in records] == [4, 4, 4, 4, 4, 2]
+    assert [r.stop_reason for r in records] == ["known"] * 5 + ["budget"]
+
+
+def test_horizon_and_terminal_flags():
+    task = LineTask(horizon=7, pool=[0.0])
+    agent = make_agent(task, AgentConfig(termination="horizon", epsilon=0.0, max_trajectory_steps=None))
+    t, records = Collector(task, task.make_env(), agent).collect(14, 0)
+    assert [r.stop_reason for r in records] == ["horizon", "horizon"]
+    assert t.timeouts[[6, 13]].all() and not t.terminals.any()
+
+    task = LineTask(horizon=100, terminal_x=0.25, pool=[0.0])
+    agent = make_agent(task, AgentConfig(termination="horizon", epsilon=0.0, max_trajectory_steps=None))
+    t, records = Collector(task, task.make_env(), agent).collect(10, 0)
+    assert records[0].stop_reason == "terminal" and records[0].length == 3
+    assert t.terminals[2] and not t.timeouts[2]
+
+
+@pytest.mark.parametrize("epsilon", [0.0, 0.3, 1.0])
+def test_epsilon_mixes_uncertain_and_policy_actions(epsilon):
+    # Policy action is +0.5 (drift 0.5); the most uncertain candidate is +1.0.
+    task = LineTask(horizon=10_000, pool=[-1000.0])
+    cfg = AgentConfig(epsilon=epsilon, termination="horizon", max_trajectory_steps=None, num_action_samples=9)
+    agent = make_agent(task, cfg, learner=line_learner(drift=0.5))
+    t, records = Collector(task, task.make_env(), agent).collect(2000, 0)
+    explored = np.isclose(t.actions[:, 0], 1.0)
+    assert np.all(explored | np.isclose(t.actions[:, 0], 0.5))
+    assert explored.mean() == pytest.approx(epsilon, abs=0.04)
+    assert records[0].explored_steps == explored.sum()
+
+
+def test_policy_and_random_exploration():
+    task = LineTask(horizon=10_000, pool=[0.0])
+    long_runs = dict(termination="horizon", max_trajectory_steps=None)
+    agent = make_agent(task, AgentConfig(exploration="random", **long_runs))
+    t, _ = Collector(task, task.make_env(), agent).collect(500, 0)
+    assert t.actions.min() >= -1 and t.actions.max() <= 1 and t.actions.std() > 0.4
+    agent = make_agent(task, AgentConfig(exploration="policy", **long_runs), learner=line_learner(drift=0.25))
+    t, _ = Collector(task, task.make_env(), agent).collect(50, 0)
+    assert np.allclose(t.actions, 0.25)
+
+
+def test_same_seed_same_collection():
+    task = LineTask(horizon=30)
+    cfg = AgentConfig(start="random", epsilon=0.5, num_action_samples=8)
+    runs = []
+    for _ in range(2):
+        agent = make_agent(task, cfg, seed=11)
+        agent.fit_threshold()
+        runs.append(Collector(task, task.make_env(), agent).collect(120, 0)[0])
+    assert np.array_equal(runs[0].observations, runs[1].observations)
+    assert np.array_equal(runs[0].actions, runs[1].actions)
+
+
+def test_threshold_uses_only_the_agents_buffer():
+    task = LineTask(pool=np.linspace(-1, 0, 11))  # the agent's data: x in [-1, 0]
+    agent = make_agent(task, AgentConfig(threshold_percentile=100.0))
+    assert agent.fit_threshold() == pytest.approx(0.0, abs=1e-6)
+
+
+def test_ask_tell_refit_moves_observed_transitions_into_the_buffer():
+    task = LineTask(pool=[0.0])
+    agent = make_agent(task, AgentConfig())
+    before = agent.buffer.size
+    obs = np.array([0.0], np.float32)
+    for i in range(3):
+        nxt = obs + 0.1
+        agent.observe(obs, agent.propose_action(obs), 0.0, nxt, terminal=False, timeout=(i == 2))
+        obs = nxt
+    stats = agent.refit(model_steps=0)
+    assert stats["new_transitions"] == 3 and agent.buffer.size == before + 3
+    assert agent.buffer.timeouts[agent.buffer.size - 1]
+    assert agent.buffer.recent_start == before
+
+
+@pytest.mark.parametrize("bad", [dict(epsilon=1.5), dict(epsilon=-0.1), dict(start="nowhere"),
+                                 dict(exploration="psychic"), dict(min_trajectory_steps=0),
+                                 dict(max_trajectory_steps=3, min_trajectory_steps=5)])
+def test_bad_agent_config_is_rejected(bad):
+    with pytest.raises(ValueError):
+        AgentConfig(**bad).validate()
+
+
+def test_nonpositive_budget_is_rejected():
+    task = LineTask()
+    agent = make_agent(task, AgentConfig())
+    with pytest.raises(ValueError, match="budget"):
+        Collector(task, task.make_env(), agent).collect(0, 0)

@@ -1,0 +1,107 @@
+"""End to end on a tiny maze: the loop runs, resumes exactly, and rejects bad configs early."""
+
+import json
+
+import numpy as np
+import pytest
+
+from activerl.experiment.config import ExperimentConfig, make_config
+from activerl.experiment.loop import run_experiment
+from activerl.experiment.progress import NullProgress
+from activerl.experiment.run_dir import RunDir, run_path
+
+TINY = dict(epochs=2, steps_per_epoch=150, offline_steps=60, learner_steps_per_epoch=40, model_fit_steps=40,
+            model_refit_steps=20, eval_episodes=2, num_samples=4000, train_chunk=20)
+LEARNER = dict(hidden_dims=(32, 32), batch_size=32)
+MODEL = dict(hidden=32, embed_dim=8, num_members=3, batch_size=32)
+
+
+def tiny_config(method="active", **kw):
+    return make_config("maze2d-medium-easy", method, "td3bc", seed=0, protocol="cpu",
+                       learner_overrides=LEARNER, model_overrides=MODEL, **{**TINY, **kw})
+
+
+def comparable(lines):
+    return [{k: v for k, v in line.items() if not k.startswith("wall_")} for line in lines]
+
+
+class KillAt(NullProgress):
+    """Raises when a phase whose description starts with `prefix` begins (a kill mid-epoch)."""
+
+    def __init__(self, prefix):
+        self.prefix = prefix
+
+    def phase(self, description, total):
+        if description.startswith(self.prefix):
+            raise KeyboardInterrupt(description)
+
+
+@pytest.fixture(scope="module")
+def straight(tmp_path_factory):
+    root = tmp_path_factory.mktemp("straight")
+    cfg = tiny_config()
+    return cfg, root, run_experiment(cfg, root)
+
+
+def test_metrics_budget_and_files(straight):
+    cfg, root, metrics = straight
+    assert [m["epoch"] for m in metrics] == [0, 1, 2]
+    assert [m["env_steps"] for m in metrics] == [0, 150, 300]
+    for m in metrics[1:]:
+        assert np.isfinite(m["score_mean"]) and len(m["scores"]) == cfg.eval_episodes
+        assert m["new_uncertainty_after_refit"] < m["new_uncertainty_before_refit"]
+    run = RunDir(run_path(root, cfg.task, cfg.learner, cfg.method, cfg.seed))
+    assert ExperimentConfig.from_dict(json.loads(run.config_path.read_text())) == cfg
+    for epoch in (1, 2):
+        t = run.load_collected(epoch)
+        assert len(t) == cfg.steps_per_epoch
+        assert (t.terminals | t.timeouts)[-1]
+        records = json.loads((run.collected_dir / f"epoch_{epoch:03d}.json").read_text())["trajectories"]
+        assert sum(r["length"] for r in records) == cfg.steps_per_epoch
+    assert (run.latest_checkpoint() / "buffer.npz").is_file()
+
+
+def test_resume_after_a_kill_mid_epoch_equals_an_uninterrupted_run(straight, tmp_path):
+    cfg, _, expected = straight
+    with pytest.raises(KeyboardInterrupt):
+        run_experiment(cfg, tmp_path, progress=KillAt("epoch 2/2: refitting"))
+    run = RunDir(run_path(tmp_path, cfg.task, cfg.learner, cfg.method, cfg.seed))
+    assert [m["epoch"] for m in run.read_metrics()] == [0, 1]
+    resumed = run_experiment(cfg, tmp_path, resume=True)
+    assert comparable(resumed) == comparable(expected)
+    # no collected transition lost or duplicated: the buffer holds offline + exactly the budget
+    from activerl.datasets.replay_buffer import ReplayBuffer
+
+    buffer = ReplayBuffer.load(run.latest_checkpoint() / "buffer.npz")
+    assert buffer.size == resumed[-1]["buffer_size"] == resumed[1]["buffer_size"] + cfg.steps_per_epoch
+
+
+def test_existing_run_needs_resume_and_the_same_config(straight):
+    cfg, root, _ = straight
+    with pytest.raises(FileExistsError, match="--resume"):
+        run_experiment(cfg, root)
+    other = tiny_config(eval_episodes=3)
+    with pytest.raises(ValueError, match="eval_episodes"):
+        run_experiment(other, root, resume=True)
+
+
+def test_offline_method_evaluates_the_shared_offline_policy(straight, tmp_path):
+    cfg, root, metrics = straight
+    offline = run_experiment(tiny_config("offline"), root)  # reuses the cached offline phase
+    assert len(offline) == 1 and comparable(offline)[0] == comparable(metrics)[0]
+
+
+@pytest.mark.parametrize("bad, match", [
+    (dict(method="telepathy"), "unknown method"),
+    (dict(steps_per_epoch=0), "steps_per_epoch"),
+    (dict(epochs=-1), "epochs"),
+])
+def test_bad_configs_fail_before_any_work(bad, match):
+    method = bad.pop("method", "active")
+    with pytest.raises(ValueError, match=match):
+        tiny_config(method, **bad)
+
+
+def test_epsilon_outside_unit_interval_is_rejected():
+    with pytest.raises(ValueError, match="epsilon"):
+        make_config("maze2d-medium-easy", "active", agent_overrides={"epsilon": 1.2}, **TINY)
