@@ -92,7 +92,7 @@ def generate_maze2d(layout: MazeLayout, num_samples: int, seed: int, horizon: in
         ax = min(max(ax + noise[k, 0], -1.0), 1.0)
         ay = min(max(ay + noise[k, 1], -1.0), 1.0)
         actions[t, 0], actions[t, 1] = ax, ay
-        sim.step((ax, ay))
+        sim.step(actions[t])  # the stored float32 action, so replaying a row is exact
         rewards[t] = 1.0 if math.hypot(float(qpos[0]) - gx, float(qpos[1]) - gy) <= GOAL_RADIUS else 0.0
         if (t + 1) % horizon == 0:
             timeouts[t] = True
