@@ -63,11 +63,12 @@ def main(argv: list[str]) -> int:
             metrics = run_experiment(cfg, runs_root, resume=True, progress=progress)
         rows.append((cfg.method, metrics))
         run = RunDir(run_path(runs_root, cfg.task, cfg.learner, cfg.method, cfg.seed))
-        panels.append((cfg.method, [run.load_collected(e) for e in range(1, cfg.epochs + 1)]))
+        panels.append((cfg.method, [run.load_positions(e) for e in range(1, cfg.epochs + 1)]))
 
     console.print(summary_table(f"{args.task}: normalised score (ours), seed {args.seed}", rows))
     figures = out / "figures"
-    collected_trajectories_figure(task, offline, panels, figures / "collected-trajectories.png")
+    collected_trajectories_figure(task, offline.observations[:, :2], panels,
+                                  figures / "collected-trajectories.png")
     written = [figures / "collected-trajectories.png"]
     written += _uncertainty_maps(task, configs[1], runs_root, figures)
     console.print("figures: " + ", ".join(str(p) for p in written))

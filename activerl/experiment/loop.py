@@ -128,6 +128,19 @@ def _with_recent_fraction(model_state, fraction: float):
     return model_state.replace(config=dataclasses.replace(model_state.config, recent_fraction=fraction))
 
 
+def _save_uncertainty_grid(run: RunDir, epoch: int, task, model, model_state) -> None:
+    """For maze tasks, the state-uncertainty grid the next epoch's agent will use (figures)."""
+    if not hasattr(task, "layout"):
+        return
+    from activerl.report.uncertainty_map import uncertainty_grid
+
+    _, _, u = uncertainty_grid(task.layout, model, model_state, resolution=GRID_RESOLUTION)
+    run.save_uncertainty_grid(epoch, u, GRID_RESOLUTION)
+
+
+GRID_RESOLUTION = 8  # pixels per maze cell in the saved per-epoch uncertainty grids
+
+
 def _collection_summary(new: Transitions, records) -> dict:
     reasons = collections.Counter(r.stop_reason for r in records)
     return {
@@ -179,6 +192,7 @@ def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = 
         start_epoch, env_steps = 0, 0
         run.write_metrics([{"epoch": 0, "env_steps": 0, **{k: v for k, v in offline_eval.items()
                                                           if not k.startswith("wall_")}}])
+        _save_uncertainty_grid(run, 0, task, model, model_state)
     progress.status(epoch=start_epoch, env_steps=env_steps,
                     score=f"{run.read_metrics()[-1]['score_mean']:.1f}")
     if not get_method(cfg.method).collects:
@@ -233,6 +247,9 @@ def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = 
             "wall_collect_s": t_collect, "wall_epoch_s": time.time() - t0,
         }
         run.save_collected(epoch, new, [r.to_dict() for r in records])
+        if hasattr(task, "layout"):
+            run.save_positions(epoch, new)
+        _save_uncertainty_grid(run, epoch, task, model, model_state)
         run.append_metrics(line)
         run.save_checkpoint(epoch, learner, learner_state, model, model_state, buffer,
                             {"env_steps": env_steps})

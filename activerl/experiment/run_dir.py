@@ -5,6 +5,8 @@
         metrics.jsonl          one line per epoch (epoch 0 = the offline policy)
         collected/epoch_XXX.json   per-trajectory records (start, why it stopped, uncertainties)
         collected/epoch_XXX.npz    the transitions collected that epoch
+        collected/epoch_XXX_positions.npz     maze tasks: collected (x, y) and starts (small)
+        collected/epoch_XXX_uncertainty.npz   maze tasks: the model's uncertainty grid after it
         checkpoint/LATEST      name of the newest complete checkpoint directory
         checkpoint/epoch_XXX/  learner, model, buffer, state.json
         figures/
@@ -105,6 +107,35 @@ class RunDir:
         z = np.load(path)
         return Transitions(**{k: z[k] for k in z.files if k != "sim_states"},
                            sim_states=z["sim_states"] if "sim_states" in z.files else None, source=str(path))
+
+    def save_positions(self, epoch: int, transitions: Transitions) -> None:
+        """Maze tasks: the (x, y) of each collected state (float16) and which ones start a
+        trajectory; small enough to commit, and all the figures need."""
+        starts = np.zeros(len(transitions), bool)
+        starts[transitions.episode_starts()] = True
+        path = self.collected_dir / f"epoch_{epoch:03d}_positions.npz"
+        xy = transitions.observations[:, :2].astype(np.float16)
+        atomic_write_with(path, lambda p: np.savez_compressed(p, xy=xy, starts=starts))
+
+    def load_positions(self, epoch: int) -> tuple[np.ndarray, np.ndarray]:
+        path = self.collected_dir / f"epoch_{epoch:03d}_positions.npz"
+        if not path.is_file():
+            raise FileNotFoundError(f"no collected positions for epoch {epoch} at {path}")
+        z = np.load(path)
+        return z["xy"].astype(np.float32), z["starts"]
+
+    def save_uncertainty_grid(self, epoch: int, grid: np.ndarray, resolution: int) -> None:
+        """The model's state-uncertainty grid after `epoch` (maze tasks), for figures."""
+        path = self.collected_dir / f"epoch_{epoch:03d}_uncertainty.npz"
+        atomic_write_with(path, lambda p: np.savez_compressed(p, uncertainty=grid.astype(np.float32),
+                                                              resolution=resolution))
+
+    def load_uncertainty_grid(self, epoch: int) -> tuple[np.ndarray, int] | None:
+        path = self.collected_dir / f"epoch_{epoch:03d}_uncertainty.npz"
+        if not path.is_file():
+            return None
+        z = np.load(path)
+        return z["uncertainty"], int(z["resolution"])
 
     # --- checkpoints ---
     def save_checkpoint(self, epoch: int, learner_def, learner_state, model_def, model_state,

@@ -1,5 +1,7 @@
-"""Where the collected data went: per run, the offline data, the collected positions coloured
-by epoch and the chosen start states (the paper's collection figures)."""
+"""Maze figures of where the collected data went: per run, the offline data, the collected
+positions coloured by epoch and the trajectory starts (the paper's collection figures), and
+the paper's dataset-evolution figure (offline data, uncertainty map, this epoch's
+trajectories, everything collected so far, for a few epochs)."""
 
 from __future__ import annotations
 
@@ -9,43 +11,100 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.colors import LogNorm  # noqa: E402
 
-from activerl.datasets.transitions import Transitions  # noqa: E402
-from activerl.report.maze_plot import draw_goal, draw_maze, draw_positions, draw_region, save_figure  # noqa: E402
+from activerl.report.maze_plot import (  # noqa: E402
+    draw_goal,
+    draw_maze,
+    draw_positions,
+    draw_region,
+    maze_extent,
+    save_figure,
+)
+
+Positions = tuple[np.ndarray, np.ndarray]  # (xy [N, 2], starts [N] bool) of one epoch
 
 
-def _subsample(xy: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
+def subsample(xy: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
     if len(xy) <= n:
         return xy
     return xy[np.random.default_rng(seed).choice(len(xy), n, replace=False)]
 
 
-def draw_collected(ax, collected: list[Transitions], cmap: str = "viridis") -> None:
+def _base(ax, task, offline_xy: np.ndarray | None, max_points: int) -> None:
+    draw_maze(ax, task.layout)
+    draw_region(ax, task.layout, task.region, label=None)
+    if offline_xy is not None:
+        draw_positions(ax, subsample(offline_xy, max_points), c="0.7", s=0.5)
+    draw_goal(ax, task.goal_xy, label=None)
+
+
+def draw_collected(ax, epochs: list[Positions], cmap: str = "viridis", starts: bool = True) -> None:
     """Positions of each epoch's transitions (colour = epoch) and the trajectory starts (red)."""
-    colours = plt.get_cmap(cmap)(np.linspace(0.0, 1.0, max(len(collected), 1)))
-    for colour, t in zip(colours, collected, strict=False):
-        if len(t):
-            draw_positions(ax, t.observations[:, :2], s=1.5, alpha=0.6, c=[colour])
-    starts = [t.observations[t.episode_starts(), :2] for t in collected if len(t)]
+    colours = plt.get_cmap(cmap)(np.linspace(0.0, 1.0, max(len(epochs), 1)))
+    for colour, (xy, _) in zip(colours, epochs, strict=False):
+        if len(xy):
+            draw_positions(ax, xy, s=1.5, alpha=0.6, c=[colour])
     if starts:
-        s = np.concatenate(starts)
-        ax.scatter(s[:, 0], s[:, 1], s=10, c="red", marker="o", edgecolors="none", zorder=7,
-                   label="trajectory starts")
+        s = [xy[st] for xy, st in epochs if len(xy)]
+        if s:
+            s = np.concatenate(s)
+            ax.scatter(s[:, 0], s[:, 1], s=10, c="red", marker="o", edgecolors="none", zorder=7,
+                       label="trajectory starts")
 
 
-def collected_trajectories_figure(task, offline: Transitions, panels: list[tuple[str, list[Transitions]]],
+def collected_trajectories_figure(task, offline_xy: np.ndarray, panels: list[tuple[str, list[Positions]]],
                                   path, max_offline_points: int = 20_000) -> None:
-    """One panel per run: offline data (grey), collected data by epoch, starts; maze tasks only."""
+    """One panel per run: offline data (grey), collected data by epoch, starts (red)."""
     if not hasattr(task, "layout"):
         raise ValueError(f"task {task.name!r} has no maze layout to draw trajectories on")
     fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 5), squeeze=False)
-    for ax, (title, collected) in zip(axes[0], panels, strict=True):
-        draw_maze(ax, task.layout)
-        draw_region(ax, task.layout, task.region, label=None)
-        draw_positions(ax, _subsample(offline.observations[:, :2], max_offline_points), c="0.7", s=0.5)
-        draw_collected(ax, collected)
-        draw_goal(ax, task.goal_xy, label=None)
-        n = sum(len(t) for t in collected)
-        ax.set_title(f"{title}\n{n} collected steps, {len(collected)} epochs", fontsize=10)
+    for ax, (title, epochs) in zip(axes[0], panels, strict=True):
+        _base(ax, task, offline_xy, max_offline_points)
+        draw_collected(ax, epochs)
+        n = sum(len(xy) for xy, _ in epochs)
+        ax.set_title(f"{title}\n{n} collected steps over {len(epochs)} epochs", fontsize=10)
     axes[0][0].legend(loc="lower left", fontsize=7)
+    save_figure(fig, path)
+
+
+def _draw_grid(ax, task, grid: np.ndarray, resolution: int) -> None:
+    xmin, xmax, ymin, ymax = maze_extent(task.layout)
+    finite = grid[np.isfinite(grid)]
+    positive = finite[finite > 0]
+    lo = float(np.percentile(positive, 1)) if len(positive) else 1e-6
+    norm = LogNorm(vmin=lo, vmax=max(float(finite.max()) if len(finite) else lo * 10, lo * 10))
+    ax.imshow(np.ma.masked_invalid(np.maximum(grid, lo)), origin="lower", extent=(xmin, xmax, ymin, ymax),
+              cmap="magma", norm=norm, interpolation="nearest", zorder=1)
+
+
+def dataset_evolution_figure(task, offline_xy: np.ndarray, epochs: list[Positions],
+                             grids: list[tuple[np.ndarray, int] | None], show: list[int], path, title: str,
+                             max_points: int = 10_000) -> None:
+    """Rows = the epochs in `show` (1-based). Columns: the agent's data before that epoch
+    (offline + collected so far), the uncertainty map its agent used (the model after the
+    previous epoch; grids[e - 1]), the trajectories collected that epoch, and everything
+    collected up to and including it."""
+    show = [e for e in show if 1 <= e <= len(epochs)]
+    if not show:
+        raise ValueError(f"no epoch of {show} exists; the run has {len(epochs)} epochs")
+    fig, axes = plt.subplots(len(show), 4, figsize=(16, 4 * len(show)), squeeze=False)
+    for row, e in zip(axes, show, strict=True):
+        before = [xy for xy, _ in epochs[: e - 1]]
+        data = np.concatenate([offline_xy, *before]) if before else offline_xy
+        _base(row[0], task, data, max_points)
+        row[0].set_title(f"epoch {e}: the agent's data", fontsize=10)
+        _base(row[1], task, None, max_points)
+        grid = grids[e - 1] if e - 1 < len(grids) else None
+        if grid is not None:
+            _draw_grid(row[1], task, *grid)
+        row[1].set_title(f"epoch {e}: state uncertainty (log)" if grid is not None else "no uncertainty grid",
+                         fontsize=10)
+        _base(row[2], task, None, max_points)
+        draw_collected(row[2], [epochs[e - 1]], cmap="autumn")
+        row[2].set_title(f"epoch {e}: collected ({len(epochs[e - 1][0])} steps)", fontsize=10)
+        _base(row[3], task, None, max_points)
+        draw_collected(row[3], epochs[:e], starts=False)
+        row[3].set_title(f"epochs 1-{e}: all collected", fontsize=10)
+    fig.suptitle(title, fontsize=12)
     save_figure(fig, path)

@@ -1,0 +1,31 @@
+"""`activerl report RUNS_DIR`: markdown tables and figures from run directories alone."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import tyro
+
+
+@dataclasses.dataclass
+class ReportArgs:
+    """Tables (normalised scores, % fewer interactions, IQM) and figures from run directories."""
+
+    runs_dir: tyro.conf.Positional[str]  # a directory holding run directories (searched recursively)
+    out: str | None = None  # where report.md and the PNGs go (default: RUNS_DIR/report)
+    evolution_epochs: tuple[int, ...] = (1, 4, 8, 16)  # epochs shown in the dataset-evolution figure
+
+
+def main(argv: list[str]) -> int:
+    args = tyro.cli(ReportArgs, args=argv, prog="activerl report")
+    from activerl.report.build import build_report
+
+    try:
+        path = build_report(Path(args.runs_dir), Path(args.out) if args.out else None, args.evolution_epochs)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"activerl report: {e}", file=sys.stderr)
+        return 2
+    print(f"wrote {path}")
+    return 0

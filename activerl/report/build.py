@@ -1,0 +1,78 @@
+"""Assemble report.md and its figures from the runs under a directory."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from activerl.experiment.run_dir import RunDir
+from activerl.files import atomic_write_text
+from activerl.report.curves import bar_figure, learning_curves_figure
+from activerl.report.runs import find_runs, group_runs
+from activerl.report.stats import curve_from_runs
+from activerl.report.tables import iqm_table, task_table
+
+SCALES = (("score_mean", "ours", "normalised score (our reference returns)"),
+          ("score_d4rl_mean", "d4rl", "normalised score (D4RL reference returns)"))
+
+
+def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4, 8, 16)) -> Path:
+    runs = find_runs(runs_dir)
+    grouped = group_runs(runs)
+    out = out or runs_dir / "report"
+    out.mkdir(parents=True, exist_ok=True)
+    md = [f"# activerl report: {runs_dir}", "",
+          f"{len(runs)} runs, {len(grouped)} tasks. Scores are normalised evaluation returns "
+          "(100 = expert, 0 = random), mean ± std over seeds. *final* = last epoch, *last-2 mean* = "
+          "mean of the last two epochs, *best* = best epoch (optimistic: chosen on the evaluation). "
+          "*% fewer* = how many fewer online steps the method needs to first reach finetune's best "
+          "seed-mean score (the paper's last column; '-' = never, or undefined).", ""]
+    for key, scale, ylabel in SCALES:
+        have = {t: {lb: rs for lb, rs in by.items() if all(m.get(key) is not None for m in rs[0].metrics)}
+                for t, by in grouped.items()}
+        have = {t: by for t, by in have.items() if by}
+        if not have:
+            continue
+        md += [f"## Scores on the {scale} scale", ""]
+        for task in sorted(have):
+            md += [f"### {task}", "", task_table(task, have[task], key, with_paper=(scale == "d4rl")), ""]
+        if len(have) > 1:
+            md += [f"### IQM over tasks ({scale} scale)", "", iqm_table(have, key, "final"), "",
+                   iqm_table(have, key, "last-2"), ""]
+        curves = {t: {lb: curve_from_runs(rs, key) for lb, rs in by.items()} for t, by in have.items()}
+        learning_curves_figure(curves, out / f"learning-curves-{scale}.png", ylabel)
+        bar_figure(curves, out / f"final-scores-{scale}.png", ylabel)
+        md += [f"![learning curves]({f'learning-curves-{scale}.png'})", "",
+               f"![final scores]({f'final-scores-{scale}.png'})", ""]
+    md += _evolution_figures(grouped, out, evolution_epochs)
+    path = out / "report.md"
+    atomic_write_text(path, "\n".join(md) + "\n")
+    return path
+
+
+def _evolution_figures(grouped, out: Path, show) -> list[str]:
+    """For maze tasks, the dataset-evolution figure of the first seed of active and finetune."""
+    from activerl.report.trajectories import dataset_evolution_figure
+    from activerl.tasks import get_task
+
+    md = []
+    for task_name, by_label in sorted(grouped.items()):
+        for label in ("active", "finetune"):
+            if label not in by_label:
+                continue
+            record = by_label[label][0]
+            run = RunDir(record.path)
+            n_epochs = len(record.metrics) - 1
+            try:
+                epochs = [run.load_positions(e) for e in range(1, n_epochs + 1)]
+            except FileNotFoundError:
+                continue  # not a maze run, or positions not kept
+            cfg = record.config
+            task = get_task(task_name, num_samples=cfg.get("num_samples"), seed=cfg.get("dataset_seed", 0))
+            offline_xy = task.offline_dataset(progress=False).observations[:, :2]
+            grids = [run.load_uncertainty_grid(e) for e in range(0, n_epochs + 1)]
+            name = f"evolution-{task_name}-{label}.png"
+            dataset_evolution_figure(task, offline_xy, epochs, grids, list(show), out / name,
+                                     title=f"{task_name}: {label} (seed {record.seed})")
+            md += [f"### Dataset evolution: {task_name}, {label}", "", f"![evolution]({name})", ""]
+    return md
+

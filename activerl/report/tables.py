@@ -1,0 +1,65 @@
+"""Markdown tables from grouped runs."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from activerl.report.paper_numbers import paper_value
+from activerl.report.stats import (
+    best_score,
+    curve_from_runs,
+    fewer_interactions,
+    final_score,
+    iqm_with_ci,
+    last_two_score,
+)
+
+BASELINE = "finetune"
+
+
+def _ms(x: np.ndarray) -> str:
+    x = np.asarray(x, np.float64)
+    return f"{np.nanmean(x):.1f} ± {np.nanstd(x):.1f}" if len(x) > 1 else f"{x[0]:.1f}"
+
+
+def task_table(task: str, by_label: dict, key: str = "score_mean", with_paper: bool = True) -> str:
+    """One row per method: offline (epoch 0), final, last-2 mean, best (each mean ± std over
+    seeds), seeds, env steps, % fewer interactions than finetune, and the paper's number."""
+    header = ["method", "seeds", "env steps", "offline", "final", "last-2 mean", "best",
+              f"% fewer than {BASELINE}"]
+    if with_paper:
+        header.append("paper (D4RL scale)")
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    curves = {label: curve_from_runs(runs, key) for label, runs in by_label.items()}
+    baseline = curves.get(BASELINE)
+    for label in sorted(curves, key=_method_order):
+        c = curves[label]
+        fewer = None if baseline is None or label == BASELINE else fewer_interactions(c, baseline)
+        row = [label, str(c.scores.shape[0]), str(int(c.env_steps[-1])), _ms(c.scores[:, 0]),
+               _ms(final_score(c)), _ms(last_two_score(c)), _ms(best_score(c)),
+               "-" if fewer is None else f"{fewer:.1f}"]
+        if with_paper:
+            p = paper_value(task, label)
+            row.append("" if p is None else f"{p:.1f}")
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def iqm_table(grouped: dict, key: str = "score_mean", which: str = "final") -> str:
+    """Per method present on every task: IQM over tasks x seeds with a 95% bootstrap CI."""
+    pick = {"final": final_score, "last-2": last_two_score, "best": best_score}[which]
+    labels = set.intersection(*(set(by_label) for by_label in grouped.values())) if grouped else set()
+    lines = [f"| method | IQM of {which} score | 95% CI | tasks |", "|---|---|---|---|"]
+    for label in sorted(labels, key=_method_order):
+        per_task = [pick(curve_from_runs(grouped[t][label], key)) for t in sorted(grouped)]
+        m, lo, hi = iqm_with_ci(per_task)
+        lines.append(f"| {label} | {m:.1f} | [{lo:.1f}, {hi:.1f}] | {len(per_task)} |")
+    return "\n".join(lines)
+
+
+_ORDER = ["bc-offline", "offline", "finetune", "rnd", "active", "I+R", "I+P", "I+U", "A+R", "A+P", "A+U",
+          "active-var", "active-mean", "active-min", "active-max"]
+
+
+def _method_order(label: str):
+    return (_ORDER.index(label), label) if label in _ORDER else (len(_ORDER), label)

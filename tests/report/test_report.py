@@ -1,0 +1,91 @@
+"""Report statistics and tables on hand-made run directories."""
+
+import json
+
+import numpy as np
+import pytest
+
+from activerl.report.build import build_report
+from activerl.report.runs import find_runs, group_runs
+from activerl.report.stats import Curve, curve_from_runs, fewer_interactions, iqm, iqm_with_ci, steps_to_reach
+from activerl.report.tables import task_table
+
+
+def write_run(root, task, method, seed, scores, learner="td3bc", steps_per_epoch=5000):
+    d = root / task / f"{learner}-{method}" / f"seed{seed}"
+    d.mkdir(parents=True)
+    (d / "config.json").write_text(json.dumps({"task": task, "learner": learner, "method": method,
+                                               "seed": seed}))
+    lines = [{"epoch": e, "env_steps": e * steps_per_epoch, "score_mean": s, "score_d4rl_mean": s / 2}
+             for e, s in enumerate(scores)]
+    (d / "metrics.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+    return d
+
+
+def curve(*means):
+    return Curve(np.arange(len(means)) * 5000.0, np.array([means]))
+
+
+def test_fewer_interactions_matches_the_definition():
+    finetune = curve(0, 10, 20, 40, 30, 35, 38, 39, 40)  # best 40 first reached at 15k steps
+    active = curve(0, 45, 50, 60, 60, 60, 60, 60, 60)  # reaches 40 at 5k steps
+    assert steps_to_reach(finetune, 40) == 15000
+    assert fewer_interactions(active, finetune) == pytest.approx(100 * (1 - 5000 / 15000))
+    # never reaches the baseline's best -> undefined
+    assert fewer_interactions(curve(0, 1, 2, 3), finetune) is None
+    # baseline best at epoch 0 (collecting never helped) -> undefined
+    assert fewer_interactions(active, curve(50, 10, 20)) is None
+    # slower than the baseline -> negative
+    assert fewer_interactions(curve(0, 0, 0, 0, 0, 40), curve(0, 0, 40)) == pytest.approx(-150.0)
+
+
+def test_fewer_interactions_uses_seed_means():
+    finetune = Curve(np.array([0.0, 5000, 10000]), np.array([[0, 50, 10], [0, 10, 30]]))  # mean best 30 @5k
+    active = Curve(np.array([0.0, 5000, 10000]), np.array([[0, 20, 40], [0, 20, 40]]))  # 30 first @10k
+    assert fewer_interactions(active, finetune) == pytest.approx(-100.0)
+
+
+def test_iqm_and_bootstrap_interval():
+    assert iqm([1, 2, 3, 4]) == pytest.approx(2.5)
+    assert iqm([0, 1, 2, 3, 100, -100, 1, 2]) == pytest.approx(np.mean([1, 1, 2, 2]))
+    m, lo, hi = iqm_with_ci([np.array([1.0, 2, 3]), np.array([10.0, 11, 12])], reps=500)
+    assert lo <= m <= hi
+    m, lo, hi = iqm_with_ci([np.full(3, 5.0)], reps=50)
+    assert m == lo == hi == 5.0
+
+
+def test_tables_and_report_from_run_dirs(tmp_path):
+    for seed in range(3):
+        write_run(tmp_path, "maze2d-large-hard", "finetune", seed, [0, 5 + seed, 10, 20, 18])
+        write_run(tmp_path, "maze2d-large-hard", "active", seed, [0, 30, 60 + seed, 90, 100])
+    write_run(tmp_path, "maze2d-large-hard", "offline", 0, [1.0])
+    runs = find_runs(tmp_path)
+    grouped = group_runs(runs)
+    assert set(grouped["maze2d-large-hard"]) == {"finetune", "active", "offline"}
+    c = curve_from_runs(grouped["maze2d-large-hard"]["active"])
+    assert c.scores.shape == (3, 5) and list(c.env_steps) == [0, 5000, 10000, 15000, 20000]
+    table = task_table("maze2d-large-hard", grouped["maze2d-large-hard"], with_paper=True)
+    active_row = next(line for line in table.splitlines() if line.startswith("| active "))
+    cells = [x.strip() for x in active_row.strip("|").split("|")]
+    assert cells[4] == "100.0 ± 0.0"  # final
+    assert cells[5] == "95.0 ± 0.0"  # last-2 mean
+    # finetune's best seed mean is 20 at 15k steps; active passes it at 5k: 66.7% fewer
+    assert cells[7] == "66.7"
+    assert cells[8] == "201.7"  # the paper's number beside ours
+    path = build_report(tmp_path)
+    text = path.read_text()
+    assert "maze2d-large-hard" in text and "66.7" in text
+    assert (path.parent / "learning-curves-ours.png").stat().st_size > 1000
+    assert (path.parent / "learning-curves-d4rl.png").is_file()
+
+
+def test_inconsistent_env_steps_are_an_error(tmp_path):
+    write_run(tmp_path, "t", "active", 0, [0, 1, 2], steps_per_epoch=5000)
+    write_run(tmp_path, "t", "active", 1, [0, 1, 2], steps_per_epoch=4000)
+    with pytest.raises(ValueError, match="env steps"):
+        curve_from_runs(group_runs(find_runs(tmp_path))["t"]["active"])
+
+
+def test_no_runs_is_a_clear_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no run directories"):
+        find_runs(tmp_path)
