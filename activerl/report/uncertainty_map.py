@@ -1,0 +1,103 @@
+"""Uncertainty maps for maze tasks: a model's state uncertainty over the maze at zero velocity,
+with the dataset's positions drawn on it and the pruned region outlined (the paper's figures).
+
+`uncertainty_grid` is the computation (reused by the dataset-evolution figure);
+`uncertainty_map` draws and saves it.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import jax.numpy as jnp
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.colors import LogNorm, Normalize
+
+from activerl.datasets.transitions import Transitions
+from activerl.report.maze_plot import (
+    draw_goal,
+    draw_maze,
+    draw_positions,
+    draw_region,
+    maze_extent,
+    save_figure,
+)
+from activerl.tasks.maze_layouts import MazeLayout
+from activerl.uncertainty.protocol import UncertaintyDef
+
+SCORE_CHUNK = 4096  # states per scoring call; every call has this shape, so it compiles once
+
+
+def uncertainty_grid(layout: MazeLayout, model_def: UncertaintyDef, state, resolution: int = 16
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """State uncertainty at the centres of `resolution` x `resolution` pixels per maze cell,
+    at zero velocity. Returns (X, Y, U), each [nrows * resolution, ncols * resolution], in
+    PointMaze coordinates; U is NaN on wall cells. The model must take maze2d observations
+    [x, y, vx, vy]."""
+    if resolution <= 0:
+        raise ValueError(f"Expect `resolution` to be positive, actually: {resolution}")
+    if state.spec.obs_dim != 4:
+        raise ValueError(f"an uncertainty map needs maze2d observations [x, y, vx, vy]; the model takes "
+                         f"obs_dim = {state.spec.obs_dim}")
+    xmin, xmax, ymin, ymax = maze_extent(layout)
+    nrows, ncols = layout.shape
+    xs = xmin + (np.arange(ncols * resolution) + 0.5) / resolution
+    ys = ymin + (np.arange(nrows * resolution) + 0.5) / resolution
+    gx, gy = np.meshgrid(xs, ys)  # [ny, nx]
+    pts = np.stack([gx.ravel(), gy.ravel()], axis=-1)
+    obs = np.concatenate([pts, np.zeros_like(pts)], axis=-1).astype(np.float32)  # [N, 4]
+    n = len(obs)
+    padded = np.zeros((-(-n // SCORE_CHUNK) * SCORE_CHUNK, 4), np.float32)
+    padded[:n] = obs
+    scores = [np.asarray(model_def.state_uncertainty(state, jnp.asarray(padded[i:i + SCORE_CHUNK])))
+              for i in range(0, len(padded), SCORE_CHUNK)]
+    u = np.concatenate(scores)[:n].astype(np.float64)
+    u[layout.in_wall(pts)] = np.nan
+    return gx, gy, u.reshape(gx.shape)
+
+
+def uncertainty_map(task, model_def: UncertaintyDef, model_state, path: str | os.PathLike,
+                    dataset: Transitions | None = None, resolution: int = 16, log_scale: bool = True,
+                    max_points: int = 4000, title: str | None = None, seed: int = 0) -> Path:
+    """Draw the map for a maze task (`task.layout`, `task.region`, optional `task.goal_xy`) and
+    save it as a PNG at `path`. `dataset` (default: the task's offline data) is drawn as a random
+    subsample of `max_points` positions. A log colour scale is the default: the pruned region is
+    often 10-100x more uncertain than the data, and a linear scale hides the structure inside
+    the data. Returns the path."""
+    layout = task.layout
+    gx, gy, u = uncertainty_grid(layout, model_def, model_state, resolution)
+    finite = u[np.isfinite(u)]
+    if log_scale:
+        positive = finite[finite > 0]
+        lo = float(np.percentile(positive, 1)) if len(positive) else 1e-6
+        norm = LogNorm(vmin=lo, vmax=max(float(finite.max()), lo * 10))
+        u = np.where(np.isfinite(u), np.maximum(u, lo), np.nan)
+    else:
+        norm = Normalize(vmin=float(finite.min()), vmax=float(finite.max()))
+
+    nrows, ncols = layout.shape
+    fig, ax = plt.subplots(figsize=(0.6 * ncols + 1.6, 0.6 * nrows + 0.6))
+    draw_maze(ax, layout)
+    xmin, xmax, ymin, ymax = maze_extent(layout)
+    image = ax.imshow(np.ma.masked_invalid(u), origin="lower", extent=(xmin, xmax, ymin, ymax),
+                      cmap="magma", norm=norm, interpolation="nearest", zorder=1)
+    draw_region(ax, layout, task.region, color="tab:cyan", alpha=0.0)
+    data = task.offline_dataset() if dataset is None else dataset
+    if len(data):
+        rng = np.random.default_rng(seed)
+        pick = rng.choice(len(data), size=min(max_points, len(data)), replace=False)
+        draw_positions(ax, data.observations[pick, :2], c="white", s=0.6, alpha=0.6)
+        ax.scatter([], [], c="white", edgecolors="0.3", s=12, label=f"dataset positions ({len(pick)} drawn)")
+    goal = getattr(task, "goal_xy", None)
+    if goal is not None:
+        draw_goal(ax, goal)
+    name = getattr(model_state.config, "metric", None)
+    label = f"{model_def.name} state uncertainty" + (f" ({name})" if name else "")
+    fig.colorbar(image, ax=ax, fraction=0.035, pad=0.02, label=label + (", log scale" if log_scale else ""))
+    ax.set_title(title or f"{getattr(task, 'name', layout.name)}: {label} at zero velocity", fontsize=9)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=3, fontsize=7, frameon=False)
+    path = Path(path)
+    save_figure(fig, path)
+    return path
