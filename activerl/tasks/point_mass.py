@@ -12,6 +12,8 @@ observation.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import warnings
 
 import mujoco
@@ -29,8 +31,9 @@ WALL_PENETRATION_TOLERANCE = 0.06
 
 def build_point_maze_model(layout: MazeLayout) -> mujoco.MjModel:
     """Gymnasium-Robotics' PointMaze MuJoCo model for `layout` (walls as unit boxes)."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # gymnasium-robotics prints Adroit notices on import
+    # gymnasium-robotics prints an unrelated Adroit notice to stderr on import; keep it quiet.
+    with warnings.catch_warnings(), contextlib.redirect_stderr(io.StringIO()):
+        warnings.simplefilter("ignore")
         from gymnasium_robotics.envs.maze.point_maze import PointMazeEnv
 
     env = PointMazeEnv(maze_map=layout.maze_map(), continuing_task=True)
