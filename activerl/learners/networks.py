@@ -1,0 +1,191 @@
+"""Networks shared by every learner, and the conversions at their inputs and outputs.
+
+All networks work in a *unit* action space [-1, 1]^A and on standardised observations;
+`unit_actions` / `env_actions` map to and from the task's action bounds, and `standardise`
+applies the offline statistics kept in the `DataSpec` (never refitted on a growing buffer).
+
+Ensembles put the member axis first (`[E, B, ...]`), as RLPD's `Ensemble` and OGBench's
+`ensemblize` do, so a reduction over members never mixes with one over actions or batch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import flax.linen as nn
+import flax.struct
+import jax
+import jax.numpy as jnp
+
+from activerl.datasets.transitions import DataSpec
+
+# --- Inputs and outputs ---
+
+
+def standardise(spec: DataSpec, obs: jax.Array, enabled: bool = True) -> jax.Array:
+    """(obs - mean) / std with the statistics fitted once on the offline data."""
+    if not enabled:
+        return obs
+    return (obs - jnp.asarray(spec.obs_mean, obs.dtype)) / jnp.asarray(spec.obs_std, obs.dtype)
+
+
+def unit_actions(spec: DataSpec, actions: jax.Array) -> jax.Array:
+    """Environment actions in [low, high] -> unit actions in [-1, 1]."""
+    low, high = jnp.asarray(spec.action_low), jnp.asarray(spec.action_high)
+    return 2.0 * (actions - low) / (high - low) - 1.0
+
+
+def env_actions(spec: DataSpec, unit: jax.Array) -> jax.Array:
+    """Unit actions in [-1, 1] -> environment actions, clipped to [low, high]."""
+    low, high = jnp.asarray(spec.action_low), jnp.asarray(spec.action_high)
+    return jnp.clip(low + (unit + 1.0) * 0.5 * (high - low), low, high)
+
+
+# --- Building blocks ---
+
+
+class MLP(nn.Module):
+    hidden_dims: Sequence[int]
+    out_dim: int
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        for h in self.hidden_dims:
+            x = nn.relu(nn.Dense(h)(x))
+        return nn.Dense(self.out_dim)(x)
+
+
+class Critic(nn.Module):
+    """Q(s, a) -> [...] (the trailing unit axis dropped)."""
+
+    hidden_dims: Sequence[int]
+
+    @nn.compact
+    def __call__(self, obs: jax.Array, actions: jax.Array) -> jax.Array:
+        return MLP(self.hidden_dims, 1)(jnp.concatenate([obs, actions], -1))[..., 0]
+
+
+class ValueNet(nn.Module):
+    """V(s) -> [...]."""
+
+    hidden_dims: Sequence[int]
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        return MLP(self.hidden_dims, 1)(obs)[..., 0]
+
+
+class CriticEnsemble(nn.Module):
+    """`n` independent critics evaluated on the same inputs: output [E, ...]."""
+
+    hidden_dims: Sequence[int]
+    n: int = 2
+
+    @nn.compact
+    def __call__(self, obs: jax.Array, actions: jax.Array) -> jax.Array:
+        members = nn.vmap(Critic, variable_axes={"params": 0}, split_rngs={"params": True},
+                          in_axes=None, out_axes=0, axis_size=self.n)
+        return members(self.hidden_dims)(obs, actions)  # [E, ...]
+
+
+# --- Policy heads ---
+
+
+@flax.struct.dataclass
+class PolicyOutput:
+    """A policy's output in unit action space.
+
+    Deterministic: `log_std` is None and the action is `mean`.
+    Gaussian (`squash=False`, IQL/BC style): `mean` is already in [-1, 1]; samples are clipped.
+    Tanh-Gaussian (`squash=True`, SAC/CQL style): `mean` is pre-tanh; action = tanh(sample).
+    """
+
+    mean: jax.Array  # [..., A]
+    log_std: jax.Array | None = None  # [..., A] (broadcast), None for deterministic actors
+    squash: bool = flax.struct.field(pytree_node=False, default=False)
+
+    def mode(self) -> jax.Array:
+        return jnp.tanh(self.mean) if self.squash else self.mean
+
+    def sample(self, key: jax.Array, shape: tuple[int, ...] = ()) -> jax.Array:
+        """Draws `shape + mean.shape` unit actions."""
+        if self.log_std is None:
+            return jnp.broadcast_to(self.mean, shape + self.mean.shape)
+        eps = jax.random.normal(key, shape + self.mean.shape)
+        u = self.mean + jnp.exp(self.log_std) * eps
+        return jnp.tanh(u) if self.squash else jnp.clip(u, -1.0, 1.0)
+
+    def sample_and_log_prob(self, key: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """Tanh-Gaussian reparameterised sample and its log-density (summed over actions)."""
+        std = jnp.exp(self.log_std)
+        u = self.mean + std * jax.random.normal(key, self.mean.shape)
+        log_prob = gaussian_log_prob(self.mean, self.log_std, u)
+        if self.squash:
+            # log|d tanh(u)/du| = 2 (log 2 - u - softplus(-2u)), stable for large |u|.
+            log_prob -= jnp.sum(2.0 * (jnp.log(2.0) - u - jax.nn.softplus(-2.0 * u)), -1)
+            return jnp.tanh(u), log_prob
+        return u, log_prob
+
+    def log_prob(self, actions: jax.Array) -> jax.Array:
+        """Log-density of unit actions under the (unsquashed) Gaussian, summed over actions."""
+        return gaussian_log_prob(self.mean, self.log_std, actions)
+
+
+def gaussian_log_prob(mean: jax.Array, log_std: jax.Array, x: jax.Array) -> jax.Array:
+    z = (x - mean) * jnp.exp(-log_std)
+    return jnp.sum(-0.5 * z**2 - log_std - 0.5 * jnp.log(2.0 * jnp.pi), -1)
+
+
+class DeterministicActor(nn.Module):
+    """pi(s) = tanh(MLP(s)) in unit space (TD3, TD3+BC, deterministic BC)."""
+
+    hidden_dims: Sequence[int]
+    act_dim: int
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> PolicyOutput:
+        return PolicyOutput(jnp.tanh(MLP(self.hidden_dims, self.act_dim)(obs)))
+
+
+class GaussianActor(nn.Module):
+    """N(tanh(MLP(s)), exp(log_std)) with a state-independent log-std (IQL, Gaussian BC)."""
+
+    hidden_dims: Sequence[int]
+    act_dim: int
+    log_std_min: float
+    log_std_max: float
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> PolicyOutput:
+        mean = jnp.tanh(MLP(self.hidden_dims, self.act_dim)(obs))
+        log_std = self.param("log_std", nn.initializers.zeros, (self.act_dim,))
+        return PolicyOutput(mean, jnp.clip(log_std, self.log_std_min, self.log_std_max))
+
+
+class TanhGaussianActor(nn.Module):
+    """tanh(N(mu(s), sigma(s))) with a state-dependent log-std (SAC, CQL)."""
+
+    hidden_dims: Sequence[int]
+    act_dim: int
+    log_std_min: float
+    log_std_max: float
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> PolicyOutput:
+        out = MLP(self.hidden_dims, 2 * self.act_dim)(obs)
+        mean, log_std = jnp.split(out, 2, -1)
+        return PolicyOutput(mean, jnp.clip(log_std, self.log_std_min, self.log_std_max), squash=True)
+
+
+def soft_update(target, online, tau: float):
+    """Polyak averaging: target <- tau * online + (1 - tau) * target."""
+    return jax.tree_util.tree_map(lambda t, o: (1.0 - tau) * t + tau * o, target, online)
+
+
+def prepare_batch(spec: DataSpec, batch, normalize_obs: bool):
+    """The batch as networks see it: standardised observations, unit actions."""
+    return batch.replace(
+        observations=standardise(spec, batch.observations, normalize_obs),
+        next_observations=standardise(spec, batch.next_observations, normalize_obs),
+        actions=unit_actions(spec, batch.actions),
+    )

@@ -1,0 +1,80 @@
+"""The training loop every learner shares: `n_steps` updates inside one `lax.scan`.
+
+One step draws a batch with `sample_batch(buffer, batch_key, config.batch_size)` and applies
+the learner's `update(state, batch, update_key)`. The keys are derived as
+
+    step_keys = jax.random.split(key, n_steps)
+    batch_key, update_key = jax.random.split(step_keys[i])
+
+so `train(state, buffer, n, key)` equals n calls of `update` made with those keys (the
+contract test checks it). The buffer is an argument, not a closed-over constant: its capacity
+is fixed and its `size` traced, so a run on a growing buffer compiles once.
+
+Metrics come back *stacked*: each value has shape [n_steps] (plus a leading seed axis under
+vmap); average them yourself. Seeds vectorise as
+
+    states = jax.vmap(functools.partial(init, spec=spec, config=cfg))(jax.random.split(key, n))
+    states, metrics = jax.vmap(lambda s, k: train(s, buffer, n_steps, k))(states, keys)
+
+(the buffer is shared by all seeds and `n_steps` stays a static Python int by closure).
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+
+import jax
+import optax
+
+from activerl.datasets.replay_buffer import sample_batch
+
+
+def make_train(update: Callable) -> Callable:
+    """Build `train(state, buffer, n_steps, key) -> (state, stacked metrics)` from `update`."""
+
+    @functools.partial(jax.jit, static_argnames="n_steps")
+    def train(state, buffer, n_steps: int, key: jax.Array):
+        if not isinstance(n_steps, int) or n_steps <= 0:
+            raise ValueError(f"Expect `n_steps` to be a positive int, actually: {n_steps!r}")
+
+        def step(state, step_key):
+            batch_key, update_key = jax.random.split(step_key)
+            batch = sample_batch(buffer, batch_key, state.config.batch_size)
+            return update(state, batch, update_key)
+
+        return jax.lax.scan(step, state, jax.random.split(key, n_steps))
+
+    train.__doc__ = f"`n_steps` calls of `{update.__module__}.update` in one lax.scan (see training.py)."
+    return train
+
+
+def adam_step(tx: optax.GradientTransformation, params, opt_state, grads):
+    """One optimiser step; returns (params, opt_state)."""
+    updates, opt_state = tx.update(grads, opt_state, params)
+    return optax.apply_updates(params, updates), opt_state
+
+
+def check_config(config, positive: tuple[str, ...] = (), unit: tuple[str, ...] = ()) -> None:
+    """Fail early, naming the field: `positive` fields must be > 0, `unit` fields in [0, 1]."""
+    for name in positive:
+        value = getattr(config, name)
+        if not value > 0:
+            raise ValueError(f"Expect `{type(config).__name__}.{name}` to be positive, actually: {value}")
+    for name in unit:
+        value = getattr(config, name)
+        if not 0.0 <= value <= 1.0:
+            raise ValueError(f"Expect `{type(config).__name__}.{name}` in [0, 1], actually: {value}")
+    hidden = getattr(config, "hidden_dims", (1,))
+    if not isinstance(hidden, tuple) or not hidden or any(int(h) <= 0 for h in hidden):
+        raise ValueError(
+            f"Expect `{type(config).__name__}.hidden_dims` to be a non-empty tuple of positive ints, "
+            f"actually: {hidden!r}"
+        )
+
+
+def unchanged_by_finetune(state, total_steps: int):
+    """`begin_finetune` of learners that fine-tune with their offline update: the same state."""
+    if not isinstance(total_steps, int) or total_steps <= 0:
+        raise ValueError(f"Expect `total_steps` to be a positive int, actually: {total_steps!r}")
+    return state
