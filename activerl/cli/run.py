@@ -32,6 +32,7 @@ class RunArgs:
     threshold_percentile: float | None = None  # override the early-stop percentile
     max_trajectory_steps: int | None = None  # override the per-trajectory cap
     progress: bool = True  # show a progress bar
+    tensorboard: bool = False  # also write TensorBoard event files (needs the `tensorboard` extra)
 
 
 TOP_LEVEL = ("epochs", "steps_per_epoch", "offline_steps", "learner_steps_per_epoch", "model_fit_steps",
@@ -80,7 +81,8 @@ def main(argv: list[str]) -> int:
     for cfg in configs:
         label = f"{cfg.task} {cfg.learner}-{cfg.method} seed {cfg.seed}"
         with progress_for(label, args.progress) as progress:
-            metrics = run_experiment(cfg, args.runs_dir, resume=args.resume, progress=progress)
+            metrics = run_experiment(cfg, args.runs_dir, resume=args.resume, progress=progress,
+                                     tensorboard=args.tensorboard)
         rows.append((f"{cfg.learner}-{cfg.method} seed {cfg.seed}", metrics))
     Console().print(summary_table(f"{args.task}: normalised score (ours)", rows))
     return 0

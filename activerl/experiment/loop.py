@@ -155,8 +155,9 @@ def _collection_summary(new: Transitions, records) -> dict:
 
 
 def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = False,
-                   progress=None) -> list[dict]:
-    """Run (or resume) one experiment; returns its metrics lines."""
+                   progress=None, tensorboard: bool = False) -> list[dict]:
+    """Run (or resume) one experiment; returns its metrics lines. With `tensorboard`, epoch
+    metrics also go to TensorBoard event files in the run's `tensorboard/` directory."""
     cfg.validate()
     progress = progress or NullProgress()
     runs_root = Path(runs_root)
@@ -202,6 +203,11 @@ def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = 
                         action_low=spec.action_low, action_high=spec.action_high)
     env = task.make_env()
     collector = Collector(task, env, agent)
+    board = None
+    if tensorboard:
+        from activerl.experiment.tensorboard import TensorBoardLog
+
+        board = TensorBoardLog(run.root / "tensorboard")
     total_learner_steps = cfg.epochs * cfg.learner_steps_per_epoch
     for epoch in range(start_epoch + 1, cfg.epochs + 1):
         t0 = time.time()
@@ -251,8 +257,12 @@ def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = 
             run.save_positions(epoch, new)
         _save_uncertainty_grid(run, epoch, task, model, model_state)
         run.append_metrics(line)
+        if board is not None:
+            board.log_epoch(line)
         run.save_checkpoint(epoch, learner, learner_state, model, model_state, buffer,
                             {"env_steps": env_steps})
         progress.status(epoch=epoch, env_steps=env_steps, score=f"{line['score_mean']:.1f}")
     env.close()
+    if board is not None:
+        board.close()
     return run.read_metrics()

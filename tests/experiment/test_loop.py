@@ -85,6 +85,13 @@ def test_existing_run_needs_resume_and_the_same_config(straight):
         run_experiment(other, root, resume=True)
 
 
+def test_tensorboard_event_files(straight, tmp_path):
+    cfg = tiny_config(epochs=1)
+    run_experiment(cfg, tmp_path, tensorboard=True)
+    board = run_path(tmp_path, cfg.task, cfg.learner, cfg.method, cfg.seed) / "tensorboard"
+    assert any(p.name.startswith("events.out.tfevents") and p.stat().st_size > 0 for p in board.iterdir())
+
+
 def test_offline_method_evaluates_the_shared_offline_policy(straight, tmp_path):
     cfg, root, metrics = straight
     offline = run_experiment(tiny_config("offline"), root)  # reuses the cached offline phase
