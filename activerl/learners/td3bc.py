@@ -129,9 +129,10 @@ def bc_alpha(config: TD3BCConfig, progress: jax.Array) -> jax.Array:
 
 
 def finetune_progress(state: TD3BCState) -> jax.Array:
-    """(step - start) / total_steps once fine-tuning has begun, else 0."""
+    """clip((step - start) / total_steps, 0, 1) once fine-tuning has begun, else 0."""
     elapsed = (state.step - state.finetune_start).astype(jnp.float32)
-    return jnp.where(state.finetune_steps > 0, elapsed / jnp.maximum(state.finetune_steps, 1), 0.0)
+    progress = jnp.where(state.finetune_steps > 0, elapsed / jnp.maximum(state.finetune_steps, 1), 0.0)
+    return jnp.clip(progress, 0.0, 1.0)
 
 
 def begin_finetune(state: TD3BCState, total_steps: int) -> TD3BCState:
