@@ -197,3 +197,20 @@ def test_dynamics_one_member_per_step_updates_exactly_one_member(data):
     kernel_after = np.asarray(after.params["params"]["Dense_0"]["kernel"])
     changed = [not np.array_equal(kernel_before[k], kernel_after[k]) for k in range(5)]
     assert sum(changed) == 1
+
+
+def test_vmapped_seeds_equal_single_runs(data):
+    """Seeds through vmap (purejaxrl): seed k of a vmapped run equals a single run with key k."""
+    t, spec, buf = data
+    model = get_uncertainty_model("rnd")
+    config = model.config_cls(**SMALL["rnd"])
+    init_keys = jax.random.split(jax.random.PRNGKey(0), 2)
+    fit_keys = jax.random.split(jax.random.PRNGKey(1), 2)
+    states = jax.vmap(lambda k: model.init(k, spec, config))(init_keys)
+    fit = jax.jit(jax.vmap(lambda s, k: model.fit(s, buf, STEPS, k)[0]))
+    states = fit(states, fit_keys)
+    obs, _ = probes(t)
+    together = jax.vmap(lambda s: model.state_uncertainty(s, obs))(states)  # [seeds, B]
+    for k in range(2):
+        single, _ = model.fit(model.init(init_keys[k], spec, config), buf, STEPS, fit_keys[k])
+        np.testing.assert_allclose(together[k], model.state_uncertainty(single, obs), rtol=1e-5, atol=1e-6)

@@ -17,10 +17,13 @@ from activerl.uncertainty import get_uncertainty_model
 
 LAYOUT = LAYOUTS["large"]
 REGION = PRUNE_REGIONS["large"]["hard"]  # D4RL y > 3.4: every column right of the fourth
-STEPS = 1500
+# Small and short so the test is quick. Measured margins (init seeds 0 and 7): the region's median
+# is 8.7-8.8x (representation) and 14-19x (dynamics) the data's 90th percentile; after the
+# refit the band's median is 0.12-0.13x (representation) and 0.03-0.04x (dynamics) the control's.
+STEPS = 800
 CONFIGS = {
-    "representation": dict(hidden=64, embed_dim=32, recent_fraction=0.5),
-    "dynamics": dict(hidden=(64, 64), recent_fraction=0.5),
+    "representation": dict(hidden=64, embed_dim=32, batch_size=128, recent_fraction=0.5),
+    "dynamics": dict(hidden=(64, 64), batch_size=128, recent_fraction=0.5),
 }
 
 
