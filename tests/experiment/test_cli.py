@@ -1,0 +1,39 @@
+import pytest
+
+from activerl.cli import main
+
+
+def test_unknown_command_lists_the_known_ones(capsys):
+    assert main(["fly"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown command" in err and all(c in err for c in ("data", "run", "report", "demo"))
+
+
+def test_run_rejects_bad_settings_before_any_work(capsys, tmp_path):
+    assert main(["run", "--task", "maze2d-medium-easy", "--method", "telepathy", "--runs-dir",
+                 str(tmp_path), "--no-progress"]) == 2
+    assert "unknown method 'telepathy'" in capsys.readouterr().err
+    assert main(["run", "--task", "maze2d-medium-easy", "--epsilon", "2", "--runs-dir", str(tmp_path)]) == 2
+    assert "epsilon" in capsys.readouterr().err
+    assert main(["run", "--task", "maze2d-nowhere", "--runs-dir", str(tmp_path)]) == 2
+    assert "unknown task" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
+def test_report_on_an_empty_directory_is_a_clear_error(capsys, tmp_path):
+    assert main(["report", str(tmp_path)]) == 2
+    assert "no run directories" in capsys.readouterr().err
+
+
+def test_help_lists_commands(capsys):
+    assert main([]) == 0
+    out = capsys.readouterr().out
+    for name in ("data", "run", "report", "demo"):
+        assert name in out
+
+
+@pytest.mark.parametrize("command", ["run", "report", "demo"])
+def test_command_help(command):
+    with pytest.raises(SystemExit) as e:
+        main([command, "--help"])
+    assert e.value.code == 0
