@@ -28,7 +28,8 @@ N_STEPS = 3  # one compiled train length reused everywhere
 
 # The loss that must fall (at least halve over 300 updates) when the data is a smooth
 # function of the state; learners not listed use critic/loss, else actor/loss.
-FALLING = {"td3bc": "critic/loss", "iql": "critic/loss", "cql": "critic/loss", "bc": "actor/loss"}
+FALLING = {"td3bc": "critic/loss", "iql": "critic/loss", "cql": "critic/loss", "bc": "actor/loss",
+           "sac": "critic/loss"}
 # CQL's logsumexp estimate with fewer sampled actions keeps its compile short.
 TINY = {"cql": dict(cql_n_actions=4)}
 

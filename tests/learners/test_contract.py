@@ -6,7 +6,7 @@ from .contract import check_learner
 
 
 def test_registry_has_the_papers_learners():
-    assert set(learner_names()) >= {"bc", "cql", "iql", "td3bc"}
+    assert set(learner_names()) >= {"bc", "cql", "iql", "sac", "td3bc"}
     with pytest.raises(ValueError, match="unknown learner 'td3_bc'; known: bc, cql, iql"):
         get_learner("td3_bc")
 
