@@ -42,3 +42,15 @@ for _maze in LAYOUTS:
     register(f"maze2d-{_maze}", _maze_factory(_maze, None))
     for _region in PRUNE_REGIONS[_maze]:
         register(f"maze2d-{_maze}-{_region}", _maze_factory(_maze, _region))
+
+
+def _locomotion_factory(env: str, level: str, subsample: bool):
+    from activerl.tasks.locomotion import LocomotionTask
+
+    return lambda num_samples, seed: LocomotionTask(env, level, subsample, num_samples=num_samples, seed=seed)
+
+
+for _env in ("halfcheetah", "hopper", "walker2d"):
+    for _level in ("random", "medium"):
+        register(f"{_env}-{_level}", _locomotion_factory(_env, _level, False))
+        register(f"{_env}-{_level}-30", _locomotion_factory(_env, _level, True))

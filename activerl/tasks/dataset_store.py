@@ -1,0 +1,43 @@
+"""How a task keeps its generated datasets: Minari ids, load-or-generate, metadata checks.
+
+Every family stores its data the same way (maze2d's layout): a dataset id
+`activerl/<name>[-n<N>-s<S>]-v0` (the suffix only for a non-default size or seed), written once
+by `minari_io.write_minari` with a `metadata` dict saying how it was made, and read back only if
+that metadata still matches what the task would generate now; otherwise the error names the
+field and the directory to delete.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from activerl.datasets import minari_io
+from activerl.datasets.transitions import Transitions
+
+
+def size_seed_suffix(num_samples: int, default_samples: int, seed: int) -> str:
+    """"" for the default size and seed 0, else "-n<N>-s<S>" (part of the dataset id)."""
+    return "" if num_samples == default_samples and seed == 0 else f"-n{num_samples}-s{seed}"
+
+
+def check_metadata(dataset_id: str, root: Path, expected: dict, task_name: str) -> None:
+    """Fail, naming the field and the directory to delete, if a stored dataset was made otherwise."""
+    meta = minari_io.read_sidecar(dataset_id, root)["metadata"]
+    path = minari_io.dataset_path(dataset_id, root) / minari_io.SIDECAR
+    for key, value in expected.items():
+        if meta.get(key) != value:
+            raise ValueError(f"{path}: field `metadata.{key}` is {meta.get(key)!r}, task {task_name} "
+                             f"expects {value!r}; delete {path.parent} to regenerate")
+
+
+def load_or_generate(dataset_id: str, root: Path, metadata: dict, task_name: str,
+                     generate: Callable[[], Transitions],
+                     write: Callable[[Transitions, str, dict], None]) -> Transitions:
+    """The stored dataset if its metadata matches; else `generate()`, `write(t, id, metadata)`, t."""
+    if minari_io.dataset_exists(dataset_id, root):
+        check_metadata(dataset_id, root, metadata, task_name)
+        return minari_io.read_minari(dataset_id, root)
+    t = generate()
+    write(t, dataset_id, metadata)
+    return t
