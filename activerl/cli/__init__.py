@@ -18,6 +18,7 @@ COMMANDS = {
     "data": ("activerl.cli.data", "generate, list and show offline datasets"),
     "run": ("activerl.cli.run", "run an experiment (offline phase + active epochs)"),
     "report": ("activerl.cli.report", "tables and figures from run directories"),
+    "behavior": ("activerl.cli.behavior", "train and export the locomotion behaviour policies (SAC)"),
     "demo": ("activerl.cli.demo", "a small finetune-vs-active comparison on maze2d-medium-easy"),
 }
 

@@ -1,0 +1,123 @@
+"""`activerl behavior train ENV | export ENV`: the locomotion behaviour policies.
+
+    activerl behavior train hopper --resume          # SAC until D4RL's medium level (resumable)
+    activerl behavior export hopper                  # evaluate it, ship it in the package
+
+`train` writes `<out>/config.json`, `<out>/log.jsonl` and checkpoints (see
+`activerl.datasets.behavior_training`); run it again with `--resume` after a kill. `export`
+writes `activerl/datasets/behavior_policies/<env>-medium.{json,msgpack}`, the small files the
+`*-medium` datasets are generated from, with the command, seed and evaluation that made them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+from typing import Annotated, Literal
+
+import tyro
+
+DEFAULT_ROOT = Path("runs/behavior")
+
+
+@dataclasses.dataclass(frozen=True)
+class Train:
+    """Train a SAC behaviour policy online until it reaches the target return."""
+
+    env: tyro.conf.Positional[str]  # halfcheetah, hopper or walker2d
+    target_return: float | None = None  # default: D4RL's medium level for the env
+    max_steps: int = 1_000_000  # env steps at most
+    seed: int = 0
+    out: Path | None = None  # run directory (default: runs/behavior/<env>-s<seed>)
+    resume: bool = False  # continue the run in `out` from its latest checkpoint
+    max_minutes: float | None = None  # stop (resumably) at the first episode end after this long
+    eval_every: int = 10_000  # env steps between evaluations
+    warmup_steps: int = 5000  # uniform random steps before the first update
+
+
+@dataclasses.dataclass(frozen=True)
+class Export:
+    """Evaluate a trained policy and write it into the package as `<env>-medium`."""
+
+    env: tyro.conf.Positional[str]
+    seed: int = 0
+    out: Path | None = None  # the training run directory (default: runs/behavior/<env>-s<seed>)
+    which: Literal["at_target", "best"] = "at_target"  # which saved SAC state to export
+    eval_episodes: int = 50  # episodes for the stated level (deterministic and sampled actions)
+    dest: Path | None = None  # directory to write to (default: the package's behavior_policies/)
+
+
+Command = Annotated[Train, tyro.conf.subcommand("train")] | Annotated[Export, tyro.conf.subcommand("export")]
+
+
+def _run_dir(env: str, seed: int, out: Path | None) -> Path:
+    return out if out is not None else DEFAULT_ROOT / f"{env}-s{seed}"
+
+
+def _train(cmd: Train) -> int:
+    from activerl.datasets.behavior_training import BehaviorTrainer, BehaviorTrainingConfig
+
+    overrides = {"seed": cmd.seed, "max_steps": cmd.max_steps, "eval_every": cmd.eval_every,
+                 "warmup_steps": cmd.warmup_steps}
+    if cmd.target_return is not None:
+        overrides["target_return"] = cmd.target_return
+    cfg = BehaviorTrainingConfig.for_env(cmd.env, **overrides)
+    out = _run_dir(cmd.env, cmd.seed, cmd.out)
+    trainer = BehaviorTrainer(cfg, out, resume=cmd.resume, print_fn=lambda s: print(s, flush=True))
+    print(f"training SAC on {cfg.env} to {cfg.target_return:.0f} (seed {cfg.seed}) in {out}", flush=True)
+    d = trainer.run(max_wall_s=None if cmd.max_minutes is None else 60.0 * cmd.max_minutes)
+    print(f"{cfg.env}: step {d['step']:,}, status {d['done'] or 'paused (resume with --resume)'}, "
+          f"best evaluation {d['best_eval']}", flush=True)
+    return 0
+
+
+def _export(cmd: Export) -> int:
+    import json
+
+    import numpy as np
+
+    from activerl.datasets.behavior_policy import BehaviorPolicy, shipped_policy_path
+    from activerl.datasets.behavior_training import BehaviorTrainingConfig, evaluate_policy
+    from activerl.files import read_json
+    from activerl.learners import checkpoint
+
+    out = _run_dir(cmd.env, cmd.seed, cmd.out)
+    cfg = BehaviorTrainingConfig.from_dict(read_json(out / "config.json"))
+    state_path = out / f"{cmd.which}.msgpack"
+    if not state_path.is_file():
+        raise FileNotFoundError(f"{state_path} is missing: the run in {out} has not "
+                                f"{'reached its target' if cmd.which == 'at_target' else 'evaluated yet'}")
+    state = checkpoint.load(state_path)
+    log = [json.loads(ln) for ln in (out / "log.jsonl").read_text().splitlines() if ln]
+    step_line = next((ln for ln in log if ln["updates"] == int(state.step)), None)
+    seeds = [int(s) for s in np.random.SeedSequence([cfg.seed, 3]).generate_state(cmd.eval_episodes)]
+    probe = BehaviorPolicy.from_sac(state, cfg.env, info={})
+    det = evaluate_policy(probe, cfg.env, cmd.eval_episodes, seeds)
+    sampled = evaluate_policy(probe, cfg.env, cmd.eval_episodes, seeds, rng=np.random.default_rng(cfg.seed))
+    command = (f"activerl behavior train {cfg.env} --seed {cfg.seed} --target-return {cfg.target_return:g} "
+               f"--max-steps {cfg.max_steps} --eval-every {cfg.eval_every} --warmup-steps {cfg.warmup_steps}"
+               f" && activerl behavior export {cfg.env} --seed {cfg.seed} --which {cmd.which}")
+    info = {"command": command, "training_config": cfg.to_dict(), "state_file": state_path.name,
+            "sac_updates": int(state.step), "env_steps": None if step_line is None else step_line["step"],
+            "training_wall_s": None if step_line is None else step_line["wall_s"],
+            "training_eval_return": None if step_line is None else step_line["eval_return_mean"],
+            "evaluation": {"episodes": cmd.eval_episodes, "seeds": "SeedSequence([seed, 3])",
+                           "deterministic_mean": float(det.mean()), "deterministic_std": float(det.std()),
+                           "sampled_mean": float(sampled.mean()), "sampled_std": float(sampled.std())}}
+    policy = BehaviorPolicy.from_sac(state, cfg.env, info=info)
+    dest = cmd.dest if cmd.dest is not None else shipped_policy_path("x").parent
+    wpath, jpath = policy.save(dest, f"{cfg.env}-medium")
+    print(f"{cfg.env}-medium: deterministic {det.mean():.1f} +- {det.std():.1f}, sampled "
+          f"{sampled.mean():.1f} +- {sampled.std():.1f} over {cmd.eval_episodes} episodes; "
+          f"wrote {jpath}, {wpath}")
+    return 0
+
+
+def main(argv: list[str]) -> int:
+    cmd = tyro.cli(Command, args=argv, prog="activerl behavior")
+    try:
+        return _train(cmd) if isinstance(cmd, Train) else _export(cmd)
+    except (ValueError, FileNotFoundError, FileExistsError) as e:
+        print(f"activerl behavior: {e}", file=sys.stderr)
+        return 2
