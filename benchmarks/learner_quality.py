@@ -1,0 +1,113 @@
+"""Normalised scores of TD3+BC, IQL, CQL and BC on the full (unpruned) maze2d datasets.
+
+    PYTHONPATH=. python benchmarks/learner_quality.py --algos td3bc iql cql bc \
+        --tasks maze2d-medium maze2d-large --seeds 0 1 2 --steps 200000
+
+Each (algo, task, seed) is its own resumable run under `--out` (default
+`runs/learner_quality/<task>/<algo>/seed<k>/`): a checkpoint after every `--chunk` updates
+(learner state + progress; resuming continues with the same keys, so a resumed run equals an
+uninterrupted one), and `result.json` at the end; finished runs are skipped. Evaluation: the
+deterministic policy, `--episodes` episodes from rho (`activerl.experiment.evaluation.evaluate`,
+D4RL's protocol), scored on both our reference returns and D4RL's. The table printed at the
+end sits next to CORL's published D4RL figures (last checkpoint) from shared/notes/anchors.md;
+note those come from D4RL's own environment and 1M updates.
+Hyper-parameters: each learner's paper defaults (IQL: its locomotion settings, as CORL's maze2d
+configs; BC: d3rlpy's, as the paper). Run it alone on the machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from activerl.datasets.replay_buffer import ReplayBuffer
+from activerl.datasets.transitions import DataSpec
+from activerl.experiment.evaluation import evaluate
+from activerl.files import atomic_write_json, read_json
+from activerl.learners import get_learner
+from activerl.tasks import get_task
+
+# CORL, D4RL v1 normalised score, last checkpoint (shared/notes/anchors.md).
+PUBLISHED = {
+    ("maze2d-medium", "bc"): 0.8, ("maze2d-medium", "td3bc"): 59.5, ("maze2d-medium", "iql"): 34.9,
+    ("maze2d-medium", "cql"): 86.1, ("maze2d-large", "bc"): 2.3, ("maze2d-large", "td3bc"): 97.1,
+    ("maze2d-large", "iql"): 61.7, ("maze2d-large", "cql"): 23.8,
+}
+
+
+def run_one(algo: str, task_name: str, seed: int, args: argparse.Namespace) -> dict:
+    steps, chunk, episodes = args.steps, args.chunk, args.episodes
+    run_dir = args.out / task_name / algo / f"seed{seed}"
+    if (run_dir / "result.json").is_file():
+        return read_json(run_dir / "result.json")
+    task = get_task(task_name, num_samples=args.num_samples)
+    data = task.offline_dataset()
+    spec = DataSpec.from_transitions(data)
+    buffer = ReplayBuffer.from_transitions(data).arrays()
+    defn = get_learner(algo)
+    keys = jax.random.split(jax.random.PRNGKey(seed), 2)
+    progress_path, ckpt = run_dir / "progress.json", run_dir / "learner.ckpt"
+    if progress_path.is_file():
+        done, seconds = read_json(progress_path)["steps"], read_json(progress_path)["train_seconds"]
+        state = defn.load(ckpt)
+    else:
+        done, seconds, state = 0, 0.0, defn.init(keys[0], spec, defn.config_cls())
+    while done < steps:
+        n = min(chunk, steps - done)
+        start = time.perf_counter()
+        # Chunk k's key depends only on (seed, k): resuming, even with a larger --steps, is exact.
+        state, metrics = defn.train(state, buffer, n, jax.random.fold_in(keys[1], done // chunk))
+        jax.block_until_ready(state)
+        seconds += time.perf_counter() - start
+        done += n
+        defn.save(state, ckpt)
+        atomic_write_json(progress_path, {"steps": done, "train_seconds": seconds})
+        summary = {k: float(np.mean(v)) for k, v in metrics.items()}
+        print(f"{task_name} {algo} seed{seed}: {done}/{steps} updates, {seconds:.0f}s, "
+              + ", ".join(f"{k} {v:.3g}" for k, v in sorted(summary.items())), flush=True)
+    returns = evaluate(task, defn, state, episodes, seed=1000 + seed)
+    result = {
+        "algo": algo, "task": task_name, "seed": seed, "steps": steps, "episodes": episodes,
+        "train_seconds": seconds, "return_mean": float(returns.mean()),
+        "score": float(task.normalized_score(returns).mean()),
+        "score_d4rl_ref": float(task.normalized_score(returns, reference="d4rl").mean()),
+    }
+    atomic_write_json(run_dir / "result.json", result)
+    return result
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--algos", nargs="+", default=["td3bc", "iql", "cql", "bc"])
+    p.add_argument("--tasks", nargs="+", default=["maze2d-medium", "maze2d-large"])
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    p.add_argument("--steps", type=int, default=200_000, help="gradient updates per run")
+    p.add_argument("--chunk", type=int, default=25_000, help="updates between checkpoints")
+    p.add_argument("--episodes", type=int, default=50, help="evaluation episodes per run")
+    p.add_argument("--num-samples", type=int, default=None,
+                   help="size of the generated dataset (default D4RL's: 2M medium, 4M large)")
+    p.add_argument("--out", type=Path, default=Path("runs/learner_quality"))
+    args = p.parse_args()
+    for name, value in (("steps", args.steps), ("chunk", args.chunk), ("episodes", args.episodes)):
+        if value <= 0:
+            raise SystemExit(f"Expect `--{name}` to be positive, actually: {value}")
+    results = [run_one(a, t, s, args)
+               for t in args.tasks for a in args.algos for s in args.seeds]
+    print("\n| task | algo | score (ours ref) | score (D4RL ref) | CORL published | seeds | steps |")
+    print("|---|---|---|---|---|---|---|")
+    for t in args.tasks:
+        for a in args.algos:
+            rs = [r for r in results if r["task"] == t and r["algo"] == a]
+            ours = np.array([r["score"] for r in rs])
+            d4rl = np.array([r["score_d4rl_ref"] for r in rs])
+            print(f"| {t} | {a} | {ours.mean():.1f} +- {ours.std():.1f} "
+                  f"| {d4rl.mean():.1f} +- {d4rl.std():.1f} "
+                  f"| {PUBLISHED.get((t, a), float('nan'))} | {len(rs)} | {args.steps} |")
+
+
+if __name__ == "__main__":
+    main()

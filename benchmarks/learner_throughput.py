@@ -1,0 +1,202 @@
+"""Gradient steps per second: our JAX TD3+BC, IQL and CQL against PyTorch peers, one after the other.
+
+    PYTHONPATH=. python benchmarks/learner_throughput.py                 # JAX side only
+    PYTHONPATH=. /work/bench-venv/bin/python benchmarks/learner_throughput.py   # + PyTorch, d3rlpy
+
+Every side trains on the same synthetic data (obs 17, act 6 as HalfCheetah; 100k transitions),
+256x256 MLPs, batch 256, TD3+BC's actor every 2 steps; each rate includes batch sampling.
+Ours: one `train(n_steps)` call (a lax.scan) after a compile-only warm-up of the same length.
+"plain PyTorch": a CORL-style TD3+BC (eager, same sizes) written here. d3rlpy 2.8:
+`TD3PlusBC` and `IQL` through `update()` on sampled batches. Run it alone on the machine:
+two CPU-heavy processes slow each other many-fold.
+
+FLOP/s: the matmul FLOPs of one TD3+BC step counted by hand (2 * B * multiply-adds; a
+backward pass counted as twice its forward, the actor step every 2nd step), times our rate,
+over the FP32 peak = cores * GHz * FLOP/cycle (AVX-512 with 2 FMA units: 2 * 16 * 2 = 64).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import time
+
+import numpy as np
+
+OBS, ACT, N_DATA, BATCH, HIDDEN = 17, 6, 100_000, 256, 256
+
+
+def synthetic(seed: int = 0):
+    rng = np.random.default_rng(seed)
+    obs = rng.normal(size=(N_DATA, OBS)).astype(np.float32)
+    return dict(observations=obs, actions=np.tanh(rng.normal(size=(N_DATA, ACT))).astype(np.float32),
+                rewards=rng.normal(size=N_DATA).astype(np.float32),
+                next_observations=(obs + 0.1 * rng.normal(size=obs.shape)).astype(np.float32),
+                terminals=rng.random(N_DATA) < 0.01)
+
+
+# --- Ours (JAX) ---
+
+
+def bench_ours(name: str, steps: int, data: dict) -> float:
+    import jax
+
+    from activerl.datasets.replay_buffer import ReplayBuffer
+    from activerl.datasets.transitions import DataSpec, Transitions
+    from activerl.learners import get_learner
+
+    t = Transitions(**data, timeouts=np.zeros(N_DATA, bool), episode_ids=np.zeros(N_DATA, np.int64))
+    spec, buffer = DataSpec.from_transitions(t), ReplayBuffer.from_transitions(t).arrays()
+    defn = get_learner(name)
+    cfg = dataclasses.replace(defn.config_cls(), hidden_dims=(HIDDEN, HIDDEN), batch_size=BATCH)
+    state = defn.init(jax.random.PRNGKey(0), spec, cfg)
+    state, _ = defn.train(state, buffer, steps, jax.random.PRNGKey(1))  # warm-up: compiles
+    jax.block_until_ready(state)
+    start = time.perf_counter()
+    state, _ = defn.train(state, buffer, steps, jax.random.PRNGKey(2))
+    jax.block_until_ready(state)
+    return steps / (time.perf_counter() - start)
+
+
+def td3bc_flops_per_step(obs: int = OBS, act: int = ACT, hidden: int = HIDDEN, batch: int = BATCH) -> float:
+    critic = (obs + act) * hidden + hidden * hidden + hidden  # multiply-adds of one Q pass per row
+    actor = obs * hidden + hidden * hidden + hidden * act
+    # critic step: target actor + 2 target Q + 2 Q (forward + backward = 3x);
+    # actor step (every 2nd): actor fwd + bwd (3x), Q1 forward + backward to its input (~2x).
+    macs = actor + 2 * critic + 3 * 2 * critic + (3 * actor + 2 * critic) / 2
+    return 2.0 * batch * macs
+
+
+def fp32_peak(flops_per_cycle: int) -> tuple[float, str]:
+    cores = os.cpu_count() or 1
+    mhz = []
+    with open("/proc/cpuinfo") as f:
+        mhz = [float(line.split(":")[1]) for line in f if line.startswith("cpu MHz")]
+    ghz = (max(mhz) if mhz else 2.0e3) / 1e3
+    how = f"{cores} cores x {ghz:.2f} GHz x {flops_per_cycle} FLOP/cycle"
+    return cores * ghz * 1e9 * flops_per_cycle, how
+
+
+# --- Plain PyTorch TD3+BC, CORL style ---
+
+
+def bench_torch_td3bc(steps: int, data: dict) -> float:
+    import copy
+
+    import torch
+    import torch.nn as nn
+    import torch.nn.functional as F
+
+    torch.set_num_threads(os.cpu_count() or 1)
+    d = {k: torch.as_tensor(np.asarray(v, np.float32)) for k, v in data.items()}
+
+    def mlp(i, o):
+        return nn.Sequential(nn.Linear(i, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, HIDDEN), nn.ReLU(),
+                             nn.Linear(HIDDEN, o))
+
+    actor = nn.Sequential(mlp(OBS, ACT), nn.Tanh())
+    q1, q2 = mlp(OBS + ACT, 1), mlp(OBS + ACT, 1)
+    actor_t, q1_t, q2_t = copy.deepcopy(actor), copy.deepcopy(q1), copy.deepcopy(q2)
+    actor_opt = torch.optim.Adam(actor.parameters(), lr=3e-4)
+    critic_opt = torch.optim.Adam([*q1.parameters(), *q2.parameters()], lr=3e-4)
+
+    def step(it):
+        idx = torch.randint(0, N_DATA, (BATCH,))
+        s, a, r, s2, done = (d["observations"][idx], d["actions"][idx], d["rewards"][idx],
+                             d["next_observations"][idx], d["terminals"][idx])
+        with torch.no_grad():
+            noise = (torch.randn_like(a) * 0.2).clamp(-0.5, 0.5)
+            a2 = (actor_t(s2) + noise).clamp(-1.0, 1.0)
+            sa2 = torch.cat([s2, a2], 1)
+            target = r + 0.99 * (1 - done) * torch.min(q1_t(sa2), q2_t(sa2)).squeeze(1)
+        sa = torch.cat([s, a], 1)
+        critic_loss = F.mse_loss(q1(sa).squeeze(1), target) + F.mse_loss(q2(sa).squeeze(1), target)
+        critic_opt.zero_grad()
+        critic_loss.backward()
+        critic_opt.step()
+        if it % 2 == 0:
+            pi = actor(s)
+            q = q1(torch.cat([s, pi], 1))
+            lmbda = 2.5 / q.abs().mean().detach()
+            actor_loss = -lmbda * q.mean() + F.mse_loss(pi, a)
+            actor_opt.zero_grad()
+            actor_loss.backward()
+            actor_opt.step()
+            with torch.no_grad():
+                for net, tgt in ((actor, actor_t), (q1, q1_t), (q2, q2_t)):
+                    for p, tp in zip(net.parameters(), tgt.parameters(), strict=True):
+                        tp.mul_(0.995).add_(0.005 * p)
+
+    for it in range(20):
+        step(it)
+    start = time.perf_counter()
+    for it in range(steps):
+        step(it)
+    return steps / (time.perf_counter() - start)
+
+
+# --- d3rlpy 2.8 ---
+
+
+def bench_d3rlpy(algo: str, steps: int, data: dict) -> float:
+    import d3rlpy
+    from d3rlpy.dataset import MDPDataset
+
+    timeouts = np.zeros(N_DATA, bool)
+    timeouts[999::1000] = True  # d3rlpy needs episode boundaries
+    dataset = MDPDataset(data["observations"], data["actions"], data["rewards"],
+                         data["terminals"].astype(np.float32), timeouts=timeouts)
+    if algo == "td3bc":
+        learner = d3rlpy.algos.TD3PlusBCConfig(batch_size=BATCH).create(device="cpu:0")
+    else:
+        learner = d3rlpy.algos.IQLConfig(batch_size=BATCH).create(device="cpu:0")
+    learner.build_with_dataset(dataset)
+    buffer = d3rlpy.dataset.ReplayBuffer(d3rlpy.dataset.InfiniteBuffer(), episodes=dataset.episodes)
+    for _ in range(20):
+        learner.update(buffer.sample_transition_batch(BATCH))
+    start = time.perf_counter()
+    for _ in range(steps):
+        learner.update(buffer.sample_transition_batch(BATCH))
+    return steps / (time.perf_counter() - start)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--steps", type=int, default=2000, help="timed steps per JAX learner")
+    p.add_argument("--torch-steps", type=int, default=500, help="timed steps per PyTorch learner")
+    p.add_argument("--flops-per-cycle", type=int, default=64, help="per core; AVX-512, 2 FMA units: 64")
+    p.add_argument("--skip-peers", action="store_true", help="only our JAX learners")
+    args = p.parse_args()
+    data = synthetic()
+    rates: dict[str, float] = {}
+    for name in ("td3bc", "iql", "cql"):
+        steps = args.steps if name != "cql" else max(args.steps // 4, 1)  # CQL is ~4x slower
+        rates[f"ours {name}"] = bench_ours(name, steps, data)
+        print(f"ours {name}: {rates[f'ours {name}']:.1f} steps/s", flush=True)
+    if not args.skip_peers:
+        try:
+            import d3rlpy  # noqa: F401
+            import torch  # noqa: F401
+        except ImportError:
+            print("torch/d3rlpy not installed (the `bench` extra): peers skipped")
+        else:
+            rates["plain torch td3bc"] = bench_torch_td3bc(args.torch_steps, data)
+            print(f"plain torch td3bc: {rates['plain torch td3bc']:.1f} steps/s", flush=True)
+            for algo in ("td3bc", "iql"):
+                rates[f"d3rlpy {algo}"] = bench_d3rlpy(algo, args.torch_steps, data)
+                print(f"d3rlpy {algo}: {rates[f'd3rlpy {algo}']:.1f} steps/s", flush=True)
+    print()
+    for ours, peer in (("ours td3bc", "plain torch td3bc"), ("ours td3bc", "d3rlpy td3bc"),
+                       ("ours iql", "d3rlpy iql")):
+        if peer in rates:
+            print(f"{ours} / {peer}: {rates[ours] / rates[peer]:.2f}x")
+    flops = td3bc_flops_per_step()
+    peak, how = fp32_peak(args.flops_per_cycle)
+    achieved = flops * rates["ours td3bc"]
+    print(f"ours td3bc: {flops / 1e9:.3f} GFLOP/step -> {achieved / 1e9:.1f} GFLOP/s = "
+          f"{100 * achieved / peak:.1f}% of FP32 peak {peak / 1e9:.0f} GFLOP/s ({how})")
+
+
+if __name__ == "__main__":
+    main()
