@@ -67,3 +67,30 @@ def test_shipped_policy_loads_acts_and_states_its_provenance(name):
         if terminated:
             break
     assert total > 150.0, total
+
+
+def test_medium_dataset_comes_from_the_behavior_policy_and_records_it(tmp_path, monkeypatch):
+    from activerl.datasets import minari_io
+    from activerl.tasks.locomotion import LocomotionTask
+
+    env = LocomotionEnv("hopper")
+    policy = BehaviorPolicy.from_sac(_tiny_sac(env, seed=1), "hopper", info={"command": "test"})
+    _, jpath = policy.save(tmp_path / "policies", "hopper-medium")
+    shipped = BehaviorPolicy.load(jpath)
+    monkeypatch.setattr(LocomotionTask, "_behavior_policy", lambda self: shipped)
+    task = LocomotionTask("hopper", "medium", num_samples=400, data_root=tmp_path / "data")
+    t = task.full_dataset(progress=False)
+    meta = minari_io.read_sidecar(task.full_dataset_id, task.data_root)["metadata"]
+    assert meta["behavior_policy_sha256"] == shipped.info["weights_sha256"]
+    # Every action is a sample of the policy at its state: within 4 std of its mean, not uniform.
+    mean, log_std = shipped._mean_log_std(t.observations)
+    u = np.arctanh(np.clip(t.actions, -0.999999, 0.999999))
+    assert np.all(np.abs(u - mean) < 4.0 * np.exp(log_std) + 1e-3)
+    # A changed policy does not silently reuse the stored data.
+    other = BehaviorPolicy.from_sac(_tiny_sac(env, seed=2), "hopper", info={})
+    _, jpath2 = other.save(tmp_path / "policies2", "hopper-medium")
+    loaded2 = BehaviorPolicy.load(jpath2)
+    monkeypatch.setattr(LocomotionTask, "_behavior_policy", lambda self: loaded2)
+    again = LocomotionTask("hopper", "medium", num_samples=400, data_root=tmp_path / "data")
+    with pytest.raises(ValueError, match="behavior_policy_sha256"):
+        again.full_dataset(progress=False)
