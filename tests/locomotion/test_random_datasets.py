@@ -76,3 +76,24 @@ def test_changed_generator_settings_are_refused(random_task):
     task.full_dataset(progress=False)
     with pytest.raises(ValueError, match="metadata.n_envs.*delete"):
         check_metadata(task.full_dataset_id, task.data_root, {"n_envs": 3}, task.name)
+
+
+def test_flat_cache_matches_minari_and_is_rebuilt_when_stale(random_task):
+    from activerl.tasks.dataset_store import FLAT_CACHE, read_dataset
+
+    task = random_task("hopper")
+    task.full_dataset(progress=False)
+    flat = minari_io.dataset_path(task.full_dataset_id, task.data_root) / FLAT_CACHE
+    assert flat.is_file()
+    from_minari = minari_io.read_minari(task.full_dataset_id, task.data_root)
+    cached = read_dataset(task.full_dataset_id, task.data_root)
+    assert cached.source == str(flat)
+    assert minari_io.transitions_digest(cached) == minari_io.transitions_digest(from_minari)
+    # A flat file that no longer matches the Minari data is not used, and is rewritten.
+    with np.load(flat) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["rewards"] = arrays["rewards"] + 1.0
+    np.savez(flat, **arrays)
+    again = read_dataset(task.full_dataset_id, task.data_root)
+    np.testing.assert_array_equal(again.rewards, from_minari.rewards)
+    assert read_dataset(task.full_dataset_id, task.data_root).source == str(flat)
