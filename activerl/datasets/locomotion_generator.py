@@ -1,8 +1,9 @@
 """D4RL-style locomotion datasets: a fixed behaviour policy run on the Gymnasium v5 env.
 
 D4RL's `random` data is a uniform random policy; its `medium` data is the medium SAC policy
-(about a third of expert return) run with sampled actions; 1M transitions each, episodes
-ending at a termination (Hopper / Walker2d falling) or at the 1000-step time limit.
+(about a third of expert return); 1M transitions each, episodes ending at a termination
+(Hopper / Walker2d falling) or at the 1000-step time limit. Here the medium policy acts with
+sampled actions (our reading of D4RL: the stochastic SAC policy, as it acts online).
 
 Here `n_envs` envs are stepped in lockstep so a NumPy behaviour policy is called once per step on
 all of them; each env is reset as soon as its episode ends. Episodes are kept in the order they

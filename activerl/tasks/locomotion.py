@@ -12,9 +12,9 @@ Datasets (Minari, under `activerl.datasets.cache.minari_root()`), after the maze
 - `activerl/<env>-<level>-30[-n<N>-s<S>]-v0`: the subsample, derived from the full one with
   `subsample_episodes(full, 0.3, seed=S)`.
 random: uniform random actions. medium: the shipped SAC behaviour policy
-`activerl/datasets/behavior_policies/<env>-medium.json` with sampled actions (D4RL's recipe);
-its weights' SHA-256 is part of the dataset's metadata, so a retrained policy is never mixed up
-with data from the old one.
+`activerl/datasets/behavior_policies/<env>-medium.json` with sampled actions (the stochastic
+SAC policy, as it acts online); its weights' SHA-256 is part of the dataset's metadata, so a
+retrained policy is never mixed up with data from the old one.
 
 Normalised scores use D4RL's reference returns (d4rl/infos.py) for these envs. They were measured
 on D4RL's v2 envs under mujoco-py, not re-measured on Gymnasium v5: the two MDPs share the
