@@ -27,6 +27,7 @@ class RunArgs:
     model_refit_steps: int | None = None  # override the per-epoch refit
     eval_episodes: int | None = None  # override evaluation episodes per epoch
     num_samples: int | None = None  # size of the generated full dataset (default: D4RL's)
+    learner_online_fraction: float | None = None  # share of learner batches from collected data
     epsilon: float | None = None  # override the exploration probability
     noise_scale: float | None = None  # override beta (candidate-action noise)
     threshold_percentile: float | None = None  # override the early-stop percentile
@@ -36,7 +37,7 @@ class RunArgs:
 
 
 TOP_LEVEL = ("epochs", "steps_per_epoch", "offline_steps", "learner_steps_per_epoch", "model_fit_steps",
-             "model_refit_steps", "eval_episodes", "num_samples")
+             "model_refit_steps", "eval_episodes", "num_samples", "learner_online_fraction")
 AGENT_LEVEL = ("epsilon", "noise_scale", "threshold_percentile", "max_trajectory_steps")
 
 

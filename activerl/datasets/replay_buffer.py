@@ -35,6 +35,9 @@ class BufferArrays:
     terminals: jax.Array  # [C]
     size: jax.Array  # int32 scalar
     recent_start: jax.Array  # int32 scalar: first row of the newest data (for mixed sampling)
+    # float32 scalar: share of a batch drawn from rows >= recent_start when the caller of
+    # `sample_batch` does not fix one; traced, so changing it does not recompile.
+    recent_fraction: jax.Array
 
     @property
     def capacity(self) -> int:
@@ -42,14 +45,23 @@ class BufferArrays:
 
 
 def sample_batch(buffer: BufferArrays, key: jax.Array, batch_size: int,
-                 recent_fraction: float = 0.0) -> Batch:
-    """Uniform rows below `size`; with `recent_fraction` > 0 that share of the batch comes
-    uniformly from rows in [recent_start, size) instead (falls back to uniform if empty)."""
+                 recent_fraction: float | None = None) -> Batch:
+    """Uniform rows below `size`, mixed with rows from [recent_start, size) (uniform there too;
+    falls back to uniform if that range is empty).
+
+    With a static `recent_fraction`, exactly that share of the batch is recent. With None the
+    buffer's traced `recent_fraction` applies, row by row (each row is recent with that
+    probability), so the mixture can change between calls without recompiling."""
     key_all, key_recent = jax.random.split(key)
     idx = jax.random.randint(key_all, (batch_size,), 0, jnp.maximum(buffer.size, 1))
-    if recent_fraction > 0.0:
+    lo = jnp.minimum(buffer.recent_start, jnp.maximum(buffer.size - 1, 0))
+    if recent_fraction is None:
+        key_recent, key_coin = jax.random.split(key_recent)
+        recent = jax.random.randint(key_recent, (batch_size,), lo, jnp.maximum(buffer.size, lo + 1))
+        take_recent = jax.random.uniform(key_coin, (batch_size,)) < buffer.recent_fraction
+        idx = jnp.where(take_recent, recent, idx)
+    elif recent_fraction > 0.0:
         n_recent = int(round(batch_size * recent_fraction))
-        lo = jnp.minimum(buffer.recent_start, jnp.maximum(buffer.size - 1, 0))
         recent = jax.random.randint(key_recent, (n_recent,), lo, jnp.maximum(buffer.size, lo + 1))
         idx = idx.at[:n_recent].set(recent)
     return Batch(
@@ -129,7 +141,11 @@ class ReplayBuffer:
             source="<replay buffer>",
         )
 
-    def arrays(self) -> BufferArrays:
+    def arrays(self, recent_start: int | None = None, recent_fraction: float = 0.0) -> BufferArrays:
+        """The jit-facing view. `recent_start` (default: the start of the newest `add`) and
+        `recent_fraction` set the mixture `sample_batch` draws when its caller fixes none."""
+        if not 0.0 <= recent_fraction <= 1.0:
+            raise ValueError(f"Expect `recent_fraction` in [0, 1], actually: {recent_fraction}")
         return BufferArrays(
             observations=jnp.asarray(self.observations),
             actions=jnp.asarray(self.actions),
@@ -137,7 +153,8 @@ class ReplayBuffer:
             next_observations=jnp.asarray(self.next_observations),
             terminals=jnp.asarray(self.terminals, jnp.float32),
             size=jnp.asarray(self.size, jnp.int32),
-            recent_start=jnp.asarray(self.recent_start, jnp.int32),
+            recent_start=jnp.asarray(self.recent_start if recent_start is None else recent_start, jnp.int32),
+            recent_fraction=jnp.asarray(recent_fraction, jnp.float32),
         )
 
     def sample(self, key: jax.Array, batch_size: int) -> Batch:

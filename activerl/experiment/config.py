@@ -40,6 +40,10 @@ class ExperimentConfig:
     num_samples: int | None = None  # size of the task's generated full dataset (None: default)
     dataset_seed: int = 0  # seed of the generated dataset (shared by every experiment seed)
     train_chunk: int = 5000  # gradient steps per jitted call (progress granularity)
+    # Share of each learner batch drawn from the collected (online) data during fine-tuning.
+    # 0.0 = uniform over the augmented buffer, as in the paper; 0.5 is RLPD-style symmetric
+    # sampling, which lets a short fine-tuning phase actually see the new data.
+    learner_online_fraction: float = 0.0
 
     def validate(self) -> None:
         get_method(self.method)
@@ -54,6 +58,10 @@ class ExperimentConfig:
         if not 0.0 <= self.refit_recent_fraction <= 1.0:
             raise ValueError(
                 f"Expect `refit_recent_fraction` in [0, 1], actually: {self.refit_recent_fraction}"
+            )
+        if not 0.0 <= self.learner_online_fraction <= 1.0:
+            raise ValueError(
+                f"Expect `learner_online_fraction` in [0, 1], actually: {self.learner_online_fraction}"
             )
         if self.train_chunk <= 0:
             raise ValueError(f"Expect `train_chunk` to be positive, actually: {self.train_chunk}")
@@ -131,7 +139,8 @@ def make_config(task: str, method: str, learner: str = "td3bc", seed: int = 0, p
         learner_config=ldef.config_cls(**(learner_overrides or {})),
         model_config=mdef.config_cls(**model_params),
     )
-    unknown = set(overrides) - set(fields) - {"num_samples", "dataset_seed", "train_chunk"}
+    unknown = set(overrides) - set(fields) - {"num_samples", "dataset_seed", "train_chunk",
+                                              "learner_online_fraction"}
     if unknown:
         raise ValueError(f"unknown experiment field(s) {sorted(unknown)}")
     fields.update(overrides)

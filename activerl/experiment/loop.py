@@ -225,12 +225,14 @@ def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = 
 
         if epoch == 1:
             learner_state = learner.begin_finetune(learner_state, total_learner_steps)
-        arrays = buffer.arrays()
+        # The learner's view: "recent" = everything collected so far (rows after the offline data).
+        learner_view = buffer.arrays(recent_start=len(offline), recent_fraction=cfg.learner_online_fraction)
         progress.phase(f"epoch {epoch}/{cfg.epochs}: training", cfg.learner_steps_per_epoch)
         learner_state, learner_metrics = _train_in_chunks(
-            learner.train, learner_state, arrays, cfg.learner_steps_per_epoch,
+            learner.train, learner_state, learner_view, cfg.learner_steps_per_epoch,
             _key(cfg.seed, epoch, _LEARNER_TRAIN), cfg.train_chunk, progress)
 
+        arrays = buffer.arrays()  # "recent" = this epoch's collection, for the model's refit
         uncertainty_before = float(agent.state_uncertainties(new.observations).mean())
         progress.phase(f"epoch {epoch}/{cfg.epochs}: refitting {cfg.model}", cfg.model_refit_steps)
         model_state = _with_recent_fraction(model_state, cfg.refit_recent_fraction)
