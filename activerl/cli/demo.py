@@ -28,6 +28,9 @@ class DemoArgs:
     model_fit_steps: int = 4000  # representation-ensemble steps offline
     model_refit_steps: int = 1000  # and after each epoch
     eval_episodes: int = 10  # evaluation episodes per epoch
+    # Share of each learner batch drawn from the collected data, for both methods: with this
+    # little fine-tuning compute, uniform sampling (the paper's, 0.0) barely sees the new data.
+    learner_online_fraction: float = 0.5
     progress: bool = True  # show progress bars
 
 
@@ -50,7 +53,8 @@ def main(argv: list[str]) -> int:
     overrides = dict(epochs=args.epochs, offline_steps=args.offline_steps,
                      learner_steps_per_epoch=args.learner_steps_per_epoch,
                      model_fit_steps=args.model_fit_steps, model_refit_steps=args.model_refit_steps,
-                     eval_episodes=args.eval_episodes, num_samples=args.num_samples)
+                     eval_episodes=args.eval_episodes, num_samples=args.num_samples,
+                     learner_online_fraction=args.learner_online_fraction)
     configs = [make_config(args.task, method, "td3bc", args.seed, "cpu", **overrides)
                for method in ("finetune", "active")]
     task = get_task(args.task, num_samples=args.num_samples)
@@ -85,9 +89,13 @@ def _uncertainty_maps(task, cfg, runs_root: Path, figures: Path) -> list[Path]:
     model = get_uncertainty_model(cfg.model)
     offline_state = model.load(offline_path(runs_root, cfg.task, "model", cfg.model, cfg.offline_key("model"))
                                / "model.msgpack")
+    from activerl.datasets.replay_buffer import ReplayBuffer
+
     run = RunDir(run_path(runs_root, cfg.task, cfg.learner, cfg.method, cfg.seed))
     final_state = model.load(run.latest_checkpoint() / "model.msgpack")
+    grown = ReplayBuffer.load(run.latest_checkpoint() / "buffer.npz").transitions()
     paths = [figures / "uncertainty-offline.png", figures / "uncertainty-after-active.png"]
-    uncertainty_map(task, model, offline_state, paths[0])
-    uncertainty_map(task, model, final_state, paths[1])
+    uncertainty_map(task, model, offline_state, paths[0], title=f"{task.name}: before (offline data)")
+    uncertainty_map(task, model, final_state, paths[1], dataset=grown,
+                    title=f"{task.name}: after {cfg.epochs} active epochs (offline + collected data)")
     return paths
