@@ -143,10 +143,13 @@ def bench_d3rlpy(algo: str, steps: int, data: dict) -> float:
     import d3rlpy
     from d3rlpy.dataset import MDPDataset
 
+    terminals = data["terminals"].copy()
     timeouts = np.zeros(N_DATA, bool)
-    timeouts[999::1000] = True  # d3rlpy needs episode boundaries
+    timeouts[999::1000] = True  # d3rlpy needs episode boundaries, never on a terminal
+    timeouts &= ~terminals
+    timeouts[-1] = not terminals[-1]
     dataset = MDPDataset(data["observations"], data["actions"], data["rewards"],
-                         data["terminals"].astype(np.float32), timeouts=timeouts)
+                         terminals.astype(np.float32), timeouts=timeouts)
     if algo == "td3bc":
         learner = d3rlpy.algos.TD3PlusBCConfig(batch_size=BATCH).create(device="cpu:0")
     else:
