@@ -1,0 +1,61 @@
+"""Run many experiments one after the other, resumably: finished runs are skipped, unfinished
+ones resumed from their last epoch checkpoint, and a time budget stops the sweep between runs.
+The benchmark scripts that reproduce the paper's tables are sweeps."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from activerl.experiment.config import ExperimentConfig
+from activerl.experiment.loop import run_experiment
+from activerl.experiment.progress import progress_for
+from activerl.experiment.run_dir import RunDir, run_path
+
+
+def is_complete(runs_dir: str | Path, cfg: ExperimentConfig) -> bool:
+    """True when the run directory's metrics reach the config's last epoch."""
+    run = RunDir(run_path(runs_dir, cfg.task, cfg.learner, cfg.method, cfg.seed))
+    metrics = run.read_metrics() if run.metrics_path.exists() else []
+    expected = cfg.epochs if cfg.total_budget else 0
+    return bool(metrics) and metrics[-1]["epoch"] == expected
+
+
+def add_sweep_arguments(parser: argparse.ArgumentParser, runs_dir: str) -> None:
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--tasks", nargs="*", default=None, help="restrict to these tasks")
+    parser.add_argument("--methods", nargs="*", default=None, help="restrict to these methods")
+    parser.add_argument("--protocol", default="cpu")
+    parser.add_argument("--runs-dir", default=runs_dir)
+    parser.add_argument("--time-budget-min", type=float, default=None,
+                        help="start no new run after this many minutes (a started run finishes)")
+    parser.add_argument("--dry-run", action="store_true", help="list the runs and whether they are done")
+    parser.add_argument("--progress", action="store_true", help="show progress bars")
+
+
+def run_sweep(configs: list[ExperimentConfig], runs_dir: str | Path, time_budget_min: float | None = None,
+              dry_run: bool = False, progress: bool = False, log: Callable[[str], None] = print) -> int:
+    """Run every config not yet complete, in order; returns how many runs were started."""
+    t0, started = time.time(), 0
+    for cfg in configs:
+        label = f"{cfg.task} {cfg.learner}-{cfg.method} seed {cfg.seed}"
+        done = is_complete(runs_dir, cfg)
+        if dry_run:
+            log(f"{'done' if done else 'todo'}  {label}")
+            continue
+        if done:
+            continue
+        if time_budget_min is not None and time.time() - t0 > 60 * time_budget_min:
+            log(f"time budget of {time_budget_min} min spent; stopping before {label}")
+            break
+        start = time.time()
+        started += 1
+        with progress_for(label, progress) as bar:
+            metrics = run_experiment(cfg, runs_dir, resume=True, progress=bar)
+        last = metrics[-1]
+        d4rl = last.get("score_d4rl_mean")
+        log(f"{label}: epoch {last['epoch']}, env steps {last['env_steps']}, score {last['score_mean']:.1f}"
+            + (f" (D4RL scale {d4rl:.1f})" if d4rl is not None else "") + f", {time.time() - start:.0f} s")
+    return started
