@@ -112,3 +112,16 @@ def test_bad_configs_fail_before_any_work(bad, match):
 def test_epsilon_outside_unit_interval_is_rejected():
     with pytest.raises(ValueError, match="epsilon"):
         make_config("maze2d-medium-easy", "active", agent_overrides={"epsilon": 1.2}, **TINY)
+
+
+def test_sweep_skips_finished_runs_and_respects_its_time_budget(straight, tmp_path):
+    from activerl.experiment.sweep import is_complete, run_sweep
+
+    cfg, root, _ = straight
+    assert is_complete(root, cfg)
+    assert not is_complete(tmp_path, cfg)
+    lines = []
+    assert run_sweep([cfg], root, log=lines.append) == 0
+    assert run_sweep([cfg], root, dry_run=True, log=lines.append) == 0 and lines[-1].startswith("done")
+    assert run_sweep([cfg], tmp_path, time_budget_min=-1, log=lines.append) == 0
+    assert "time budget" in lines[-1] and not any(tmp_path.iterdir())
