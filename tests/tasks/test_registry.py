@@ -11,7 +11,8 @@ from activerl.tasks.maze_layouts import LAYOUTS, PRUNE_REGIONS
 
 def test_names_and_unknown_task():
     names = task_names()
-    assert len(names) == 12
+    assert len(names) == len(set(names))
+    assert len([n for n in names if n.startswith("maze2d-")]) == 12
     for maze in ("umaze", "medium", "large"):
         assert f"maze2d-{maze}" in names
         for region in ("easy", "medium", "hard"):
