@@ -44,6 +44,8 @@ class Export:
     seed: int = 0
     out: Path | None = None  # the training run directory (default: runs/behavior/<env>-s<seed>)
     which: Literal["at_target", "best"] = "at_target"  # which saved SAC state to export
+    # or any SAC state of the run, relative to it (e.g. checkpoint/step_000275910/sac.msgpack)
+    state: str | None = None
     eval_episodes: int = 50  # episodes for the stated level (deterministic and sampled actions)
     dest: Path | None = None  # directory to write to (default: the package's behavior_policies/)
 
@@ -84,21 +86,27 @@ def _export(cmd: Export) -> int:
 
     out = _run_dir(cmd.env, cmd.seed, cmd.out)
     cfg = BehaviorTrainingConfig.from_dict(read_json(out / "config.json"))
-    state_path = out / f"{cmd.which}.msgpack"
+    state_path = out / (cmd.state if cmd.state is not None else f"{cmd.which}.msgpack")
     if not state_path.is_file():
         raise FileNotFoundError(f"{state_path} is missing: the run in {out} has not "
                                 f"{'reached its target' if cmd.which == 'at_target' else 'evaluated yet'}")
     state = checkpoint.load(state_path)
     log = [json.loads(ln) for ln in (out / "log.jsonl").read_text().splitlines() if ln]
     step_line = next((ln for ln in log if ln["updates"] == int(state.step)), None)
+    driver = state_path.parent / "driver.json"
+    if step_line is None and driver.is_file():  # a checkpoint between evaluations
+        d = read_json(driver)
+        step_line = {"step": d["step"], "wall_s": d["wall_s"], "eval_return_mean": None}
     seeds = [int(s) for s in np.random.SeedSequence([cfg.seed, 3]).generate_state(cmd.eval_episodes)]
     probe = BehaviorPolicy.from_sac(state, cfg.env, info={})
     det = evaluate_policy(probe, cfg.env, cmd.eval_episodes, seeds)
     sampled = evaluate_policy(probe, cfg.env, cmd.eval_episodes, seeds, rng=np.random.default_rng(cfg.seed))
     command = (f"activerl behavior train {cfg.env} --seed {cfg.seed} --target-return {cfg.target_return:g} "
                f"--max-steps {cfg.max_steps} --eval-every {cfg.eval_every} --warmup-steps {cfg.warmup_steps}"
-               f" && activerl behavior export {cfg.env} --seed {cfg.seed} --which {cmd.which}")
-    info = {"command": command, "training_config": cfg.to_dict(), "state_file": state_path.name,
+               f" && activerl behavior export {cfg.env} --seed {cfg.seed} "
+               + (f"--state {cmd.state}" if cmd.state is not None else f"--which {cmd.which}"))
+    info = {"command": command, "training_config": cfg.to_dict(),
+            "state_file": str(state_path.relative_to(out)),
             "sac_updates": int(state.step), "env_steps": None if step_line is None else step_line["step"],
             "training_wall_s": None if step_line is None else step_line["wall_s"],
             "training_eval_return": None if step_line is None else step_line["eval_return_mean"],
