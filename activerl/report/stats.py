@@ -80,12 +80,15 @@ def steps_to_reach(c: Curve, target: float) -> float | None:
     return None if len(hit) == 0 else float(c.env_steps[hit[0]])
 
 
-def fewer_interactions(method: Curve, baseline: Curve) -> float | None:
+def fewer_interactions(method: Curve, baseline: Curve, min_gain: float = 1.0) -> float | None:
     """The paper's last column: how many fewer online steps (in %) `method` needs to first reach
     the best seed-mean score of `baseline`, relative to the steps `baseline` needed for it.
-    None when undefined: the baseline peaks before collecting anything, or `method` never
-    reaches that score."""
+    None ("inconclusive", the paper's '-') when the baseline never improves on its offline
+    score by at least `min_gain` normalised points (its "best" is then evaluation noise), or
+    when `method` never reaches that score."""
     best = float(np.max(baseline.mean))
+    if best - float(baseline.mean[0]) < min_gain:
+        return None
     baseline_steps = steps_to_reach(baseline, best)
     method_steps = steps_to_reach(method, best)
     if not baseline_steps or method_steps is None:

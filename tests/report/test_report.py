@@ -35,6 +35,9 @@ def test_fewer_interactions_matches_the_definition():
     assert fewer_interactions(curve(0, 1, 2, 3), finetune) is None
     # baseline best at epoch 0 (collecting never helped) -> undefined
     assert fewer_interactions(active, curve(50, 10, 20)) is None
+    # a baseline "best" within noise of its offline score is inconclusive too
+    assert fewer_interactions(active, curve(-7.1, -7.3, -7.05, -7.2)) is None
+    assert fewer_interactions(curve(-7.1, 5.0), curve(-7.1, -7.3, -5.0, -7.2)) == pytest.approx(50.0)
     # slower than the baseline -> negative
     assert fewer_interactions(curve(0, 0, 0, 0, 0, 40), curve(0, 0, 40)) == pytest.approx(-150.0)
 
