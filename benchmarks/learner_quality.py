@@ -6,7 +6,8 @@
 Each (algo, task, seed) is its own resumable run under `--out` (default
 `runs/learner_quality/<task>/<algo>/seed<k>/`): a checkpoint after every `--chunk` updates
 (learner state + progress; resuming continues with the same keys, so a resumed run equals an
-uninterrupted one), and `result.json` at the end; finished runs are skipped. Evaluation: the
+uninterrupted one), and `result-<steps>.json` once `--steps` updates are done; finished runs are
+skipped, and a later call with a larger `--steps` continues the same run (keep `--chunk`). Evaluation: the
 deterministic policy, `--episodes` episodes from rho (`activerl.experiment.evaluation.evaluate`,
 D4RL's protocol), scored on both our reference returns and D4RL's. The table printed at the
 end sits next to CORL's published D4RL figures (last checkpoint) from shared/notes/anchors.md;
@@ -29,6 +30,7 @@ from activerl.datasets.transitions import DataSpec
 from activerl.experiment.evaluation import evaluate
 from activerl.files import atomic_write_json, read_json
 from activerl.learners import get_learner
+from activerl.learners.training import mean_metrics
 from activerl.tasks import get_task
 
 # CORL, D4RL v1 normalised score, last checkpoint (shared/notes/anchors.md).
@@ -42,8 +44,9 @@ PUBLISHED = {
 def run_one(algo: str, task_name: str, seed: int, args: argparse.Namespace) -> dict:
     steps, chunk, episodes = args.steps, args.chunk, args.episodes
     run_dir = args.out / task_name / algo / f"seed{seed}"
-    if (run_dir / "result.json").is_file():
-        return read_json(run_dir / "result.json")
+    result_path = run_dir / f"result-{steps}.json"
+    if result_path.is_file():
+        return read_json(result_path)
     task = get_task(task_name, num_samples=args.num_samples)
     data = task.offline_dataset()
     spec = DataSpec.from_transitions(data)
@@ -53,6 +56,8 @@ def run_one(algo: str, task_name: str, seed: int, args: argparse.Namespace) -> d
     progress_path, ckpt = run_dir / "progress.json", run_dir / "learner.ckpt"
     if progress_path.is_file():
         done, seconds = read_json(progress_path)["steps"], read_json(progress_path)["train_seconds"]
+        if done > steps:
+            raise SystemExit(f"{progress_path} is at {done} updates, past --steps {steps}")
         state = defn.load(ckpt)
     else:
         done, seconds, state = 0, 0.0, defn.init(keys[0], spec, defn.config_cls())
@@ -66,7 +71,7 @@ def run_one(algo: str, task_name: str, seed: int, args: argparse.Namespace) -> d
         done += n
         defn.save(state, ckpt)
         atomic_write_json(progress_path, {"steps": done, "train_seconds": seconds})
-        summary = {k: float(np.mean(v)) for k, v in metrics.items()}
+        summary = mean_metrics(metrics)
         print(f"{task_name} {algo} seed{seed}: {done}/{steps} updates, {seconds:.0f}s, "
               + ", ".join(f"{k} {v:.3g}" for k, v in sorted(summary.items())), flush=True)
     returns = evaluate(task, defn, state, episodes, seed=1000 + seed)
@@ -76,7 +81,7 @@ def run_one(algo: str, task_name: str, seed: int, args: argparse.Namespace) -> d
         "score": float(task.normalized_score(returns).mean()),
         "score_d4rl_ref": float(task.normalized_score(returns, reference="d4rl").mean()),
     }
-    atomic_write_json(run_dir / "result.json", result)
+    atomic_write_json(result_path, result)
     return result
 
 

@@ -4,6 +4,7 @@
     python benchmarks/maze2d_table.py --part main --seeds 0 1 2
     python benchmarks/maze2d_table.py --part ablations --seeds 0 1 2 --time-budget-min 60
     python benchmarks/maze2d_table.py --part metrics --seeds 0 1 2
+    python benchmarks/maze2d_table.py --part variants --seeds 0 --tasks maze2d-medium-easy
     activerl report benchmarks/runs/maze2d
 
 Each run lives in benchmarks/runs/maze2d/<task>/<learner>-<method>/seed<k>; finished runs are
@@ -26,28 +27,39 @@ from activerl.experiment.sweep import add_sweep_arguments, run_sweep  # noqa: E4
 
 MAIN_TASKS = ("maze2d-medium-easy", "maze2d-large-easy", "maze2d-large-hard")
 ABLATION_TASKS = ("maze2d-large-easy", "maze2d-large-hard")
+# Departures from the presets, to find the strongest finetune the interaction budget allows (and
+# to check the active method under the same change): name -> top-level config overrides.
+VARIANTS = {
+    "online0.5": {"learner_online_fraction": 0.5},  # half of each learner batch from collected data
+    "y25k": {"learner_steps_per_epoch": 25_000},  # the paper's Y instead of the cpu protocol's 5000
+}
 PARTS = {
-    # (task, learner, method)
-    "main": [(t, learner, m) for t in MAIN_TASKS
+    # (task, learner, method, variant)
+    "main": [(t, learner, m, "") for t in MAIN_TASKS
              for learner, m in (("td3bc", "offline"), ("bc", "offline"), ("td3bc", "finetune"),
                                 ("td3bc", "active"), ("td3bc", "rnd"))],
-    "ablations": [(t, "td3bc", m) for t in ABLATION_TASKS for m in ("I+R", "I+P", "I+U", "A+R", "A+P")],
-    "metrics": [(t, "td3bc", f"active-{m}") for t in MAIN_TASKS for m in ("var", "mean", "min")],
+    "ablations": [(t, "td3bc", m, "") for t in ABLATION_TASKS for m in ("I+R", "I+P", "I+U", "A+R", "A+P")],
+    "metrics": [(t, "td3bc", f"active-{m}", "") for t in MAIN_TASKS for m in ("var", "mean", "min")],
+    "variants": [(t, "td3bc", m, v) for t in MAIN_TASKS for v in VARIANTS for m in ("finetune", "active")],
 }
 
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--part", choices=[*PARTS, "all"], default="main")
+    p.add_argument("--variants", nargs="*", default=None, choices=["", *VARIANTS],
+                   help="restrict to these variants ('' = the presets)")
     add_sweep_arguments(p, runs_dir="benchmarks/runs/maze2d")
     args = p.parse_args()
 
     parts = list(PARTS) if args.part == "all" else [args.part]
-    jobs = [(t, learner, m, s) for part in parts for (t, learner, m) in PARTS[part] for s in args.seeds
-            if (args.tasks is None or t in args.tasks) and (args.methods is None or m in args.methods)]
+    jobs = [(t, learner, m, v, s) for part in parts for (t, learner, m, v) in PARTS[part] for s in args.seeds
+            if (args.tasks is None or t in args.tasks) and (args.methods is None or m in args.methods)
+            and (args.variants is None or v in args.variants)]
     # Task-major, then seed: a seed's shared offline phase is trained once, early.
-    jobs.sort(key=lambda j: (MAIN_TASKS.index(j[0]), j[3]))
-    configs = [make_config(t, m, learner, seed, args.protocol) for t, learner, m, seed in jobs]
+    jobs.sort(key=lambda j: (MAIN_TASKS.index(j[0]), j[4]))
+    configs = [make_config(t, m, learner, seed, args.protocol, variant=v, **VARIANTS.get(v, {}))
+               for t, learner, m, v, seed in jobs]
     run_sweep(configs, args.runs_dir, args.time_budget_min, args.dry_run, args.progress,
               log=lambda s: print(s, flush=True))
     return 0

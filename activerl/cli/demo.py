@@ -42,7 +42,7 @@ def main(argv: list[str]) -> int:
     from activerl.experiment.config import make_config
     from activerl.experiment.loop import run_experiment
     from activerl.experiment.progress import progress_for
-    from activerl.experiment.run_dir import RunDir, run_path
+    from activerl.experiment.run_dir import RunDir, run_path_for
     from activerl.report.trajectories import collected_trajectories_figure
     from activerl.tasks import get_task
 
@@ -66,7 +66,7 @@ def main(argv: list[str]) -> int:
         with progress_for(f"{cfg.method}", args.progress) as progress:
             metrics = run_experiment(cfg, runs_root, resume=True, progress=progress)
         rows.append((cfg.method, metrics))
-        run = RunDir(run_path(runs_root, cfg.task, cfg.learner, cfg.method, cfg.seed))
+        run = RunDir(run_path_for(runs_root, cfg))
         panels.append((cfg.method, [run.load_positions(e) for e in range(1, cfg.epochs + 1)]))
 
     console.print(summary_table(f"{args.task}: normalised score (ours), seed {args.seed}", rows))
@@ -82,7 +82,7 @@ def main(argv: list[str]) -> int:
 
 def _uncertainty_maps(task, cfg, runs_root: Path, figures: Path) -> list[Path]:
     """The offline model's map and the active run's final one."""
-    from activerl.experiment.run_dir import RunDir, offline_path, run_path
+    from activerl.experiment.run_dir import RunDir, offline_path, run_path_for
     from activerl.report.uncertainty_map import uncertainty_map
     from activerl.uncertainty.protocol import get_uncertainty_model
 
@@ -91,7 +91,7 @@ def _uncertainty_maps(task, cfg, runs_root: Path, figures: Path) -> list[Path]:
                                / "model.msgpack")
     from activerl.datasets.replay_buffer import ReplayBuffer
 
-    run = RunDir(run_path(runs_root, cfg.task, cfg.learner, cfg.method, cfg.seed))
+    run = RunDir(run_path_for(runs_root, cfg))
     final_state = model.load(run.latest_checkpoint() / "model.msgpack")
     grown = ReplayBuffer.load(run.latest_checkpoint() / "buffer.npz").transitions()
     paths = [figures / "uncertainty-offline.png", figures / "uncertainty-after-active.png"]

@@ -32,12 +32,13 @@ class RunArgs:
     noise_scale: float | None = None  # override beta (candidate-action noise)
     threshold_percentile: float | None = None  # override the early-stop percentile
     max_trajectory_steps: int | None = None  # override the per-trajectory cap
+    variant: str | None = None  # label runs that depart from the preset: dir `<learner>-<method>+<variant>`
     progress: bool = True  # show a progress bar
     tensorboard: bool = False  # also write TensorBoard event files (needs the `tensorboard` extra)
 
 
 TOP_LEVEL = ("epochs", "steps_per_epoch", "offline_steps", "learner_steps_per_epoch", "model_fit_steps",
-             "model_refit_steps", "eval_episodes", "num_samples", "learner_online_fraction")
+             "model_refit_steps", "eval_episodes", "num_samples", "learner_online_fraction", "variant")
 AGENT_LEVEL = ("epsilon", "noise_scale", "threshold_percentile", "max_trajectory_steps")
 
 
@@ -80,10 +81,10 @@ def main(argv: list[str]) -> int:
 
     rows = []
     for cfg in configs:
-        label = f"{cfg.task} {cfg.learner}-{cfg.method} seed {cfg.seed}"
+        label = f"{cfg.task} {cfg.run_name} seed {cfg.seed}"
         with progress_for(label, args.progress) as progress:
             metrics = run_experiment(cfg, args.runs_dir, resume=args.resume, progress=progress,
                                      tensorboard=args.tensorboard)
-        rows.append((f"{cfg.learner}-{cfg.method} seed {cfg.seed}", metrics))
+        rows.append((f"{cfg.run_name} seed {cfg.seed}", metrics))
     Console().print(summary_table(f"{args.task}: normalised score (ours)", rows))
     return 0

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import re
 import typing
 
 from activerl.collect.config import AgentConfig
@@ -16,6 +17,8 @@ from activerl.experiment.methods import get_method, make_agent_config
 from activerl.experiment.protocols import epochs_for, get_protocol
 from activerl.learners.protocol import get_learner
 from activerl.uncertainty.protocol import get_uncertainty_model
+
+VARIANT_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._=-]*")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,6 +47,10 @@ class ExperimentConfig:
     # 0.0 = uniform over the augmented buffer, as in the paper; 0.5 is RLPD-style symmetric
     # sampling, which lets a short fine-tuning phase actually see the new data.
     learner_online_fraction: float = 0.0
+    # A label for a run that departs from its method's preset (e.g. "online0.5"); it names the
+    # run directory `<learner>-<method>+<variant>` and the report's row, so variants sit beside
+    # the preset. The offline phase does not depend on it and stays shared.
+    variant: str = ""
 
     def validate(self) -> None:
         get_method(self.method)
@@ -63,9 +70,18 @@ class ExperimentConfig:
             raise ValueError(
                 f"Expect `learner_online_fraction` in [0, 1], actually: {self.learner_online_fraction}"
             )
+        if self.variant and not VARIANT_PATTERN.fullmatch(self.variant):
+            raise ValueError(
+                f"Expect `variant` to match {VARIANT_PATTERN.pattern}, actually: {self.variant!r}"
+            )
         if self.train_chunk <= 0:
             raise ValueError(f"Expect `train_chunk` to be positive, actually: {self.train_chunk}")
         self.agent.validate()
+
+    @property
+    def run_name(self) -> str:
+        """The run's directory name (and report label): `<learner>-<method>[+<variant>]`."""
+        return f"{self.learner}-{self.method}" + (f"+{self.variant}" if self.variant else "")
 
     @property
     def total_budget(self) -> int:
@@ -140,7 +156,7 @@ def make_config(task: str, method: str, learner: str = "td3bc", seed: int = 0, p
         model_config=mdef.config_cls(**model_params),
     )
     unknown = set(overrides) - set(fields) - {"num_samples", "dataset_seed", "train_chunk",
-                                              "learner_online_fraction"}
+                                              "learner_online_fraction", "variant"}
     if unknown:
         raise ValueError(f"unknown experiment field(s) {sorted(unknown)}")
     fields.update(overrides)

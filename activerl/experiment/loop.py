@@ -31,9 +31,10 @@ from activerl.experiment.config import ExperimentConfig
 from activerl.experiment.evaluation import evaluate
 from activerl.experiment.methods import get_method
 from activerl.experiment.progress import NullProgress
-from activerl.experiment.run_dir import RunDir, offline_path, run_path
+from activerl.experiment.run_dir import RunDir, offline_path, run_path_for
 from activerl.files import atomic_write_json, read_json
 from activerl.learners.protocol import get_learner
+from activerl.learners.training import mean_metrics
 from activerl.tasks import get_task
 from activerl.uncertainty.protocol import get_uncertainty_model
 
@@ -55,7 +56,7 @@ def _train_in_chunks(train_fn, state, arrays: BufferArrays, n_steps: int, key, c
     last = {}
     for i, n in enumerate(_chunks(n_steps, chunk)):
         state, metrics = train_fn(state, arrays, n, jax.random.fold_in(key, i))
-        last = {k: float(np.mean(np.asarray(v))) for k, v in metrics.items()}
+        last = mean_metrics(metrics)
         progress.advance(n)
     return state, last
 
@@ -161,7 +162,7 @@ def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = 
     cfg.validate()
     progress = progress or NullProgress()
     runs_root = Path(runs_root)
-    run = RunDir(run_path(runs_root, cfg.task, cfg.learner, cfg.method, cfg.seed))
+    run = RunDir(run_path_for(runs_root, cfg))
     if run.config_path.exists():
         stored = run.read_config()
         if not resume:

@@ -1,6 +1,6 @@
 """The files of one run, and the shared offline-phase cache beside them.
 
-    <runs>/<task>/<learner>-<method>/seed<k>/
+    <runs>/<task>/<learner>-<method>[+<variant>]/seed<k>/
         config.json            everything needed to rerun
         metrics.jsonl          one line per epoch (epoch 0 = the offline policy)
         collected/epoch_XXX.json   per-trajectory records (start, why it stopped, uncertainties)
@@ -30,8 +30,15 @@ from activerl.datasets.transitions import FIELDS, Transitions
 from activerl.files import atomic_write_json, atomic_write_text, atomic_write_with, read_json
 
 
-def run_path(runs_root: str | Path, task: str, learner: str, method: str, seed: int) -> Path:
-    return Path(runs_root) / task / f"{learner}-{method}" / f"seed{seed}"
+def run_path(runs_root: str | Path, task: str, learner: str, method: str, seed: int,
+             variant: str = "") -> Path:
+    name = f"{learner}-{method}" + (f"+{variant}" if variant else "")
+    return Path(runs_root) / task / name / f"seed{seed}"
+
+
+def run_path_for(runs_root: str | Path, cfg) -> Path:
+    """The directory of the run `cfg` (an ExperimentConfig) describes."""
+    return run_path(runs_root, cfg.task, cfg.learner, cfg.method, cfg.seed, cfg.variant)
 
 
 def offline_path(runs_root: str | Path, task: str, part: str, name: str, key: str) -> Path:

@@ -12,12 +12,12 @@ from pathlib import Path
 from activerl.experiment.config import ExperimentConfig
 from activerl.experiment.loop import run_experiment
 from activerl.experiment.progress import progress_for
-from activerl.experiment.run_dir import RunDir, run_path
+from activerl.experiment.run_dir import RunDir, run_path_for
 
 
 def is_complete(runs_dir: str | Path, cfg: ExperimentConfig) -> bool:
     """True when the run directory's metrics reach the config's last epoch."""
-    run = RunDir(run_path(runs_dir, cfg.task, cfg.learner, cfg.method, cfg.seed))
+    run = RunDir(run_path_for(runs_dir, cfg))
     metrics = run.read_metrics() if run.metrics_path.exists() else []
     expected = cfg.epochs if cfg.total_budget else 0
     return bool(metrics) and metrics[-1]["epoch"] == expected
@@ -40,7 +40,7 @@ def run_sweep(configs: list[ExperimentConfig], runs_dir: str | Path, time_budget
     """Run every config not yet complete, in order; returns how many runs were started."""
     t0, started = time.time(), 0
     for cfg in configs:
-        label = f"{cfg.task} {cfg.learner}-{cfg.method} seed {cfg.seed}"
+        label = f"{cfg.task} {cfg.run_name} seed {cfg.seed}"
         done = is_complete(runs_dir, cfg)
         if dry_run:
             log(f"{'done' if done else 'todo'}  {label}")

@@ -17,6 +17,8 @@ vmap); average them yourself. Seeds vectorise as
     states, metrics = jax.vmap(lambda s, k: train(s, buffer, n_steps, k))(states, keys)
 
 (the buffer is shared by all seeds and `n_steps` stays a static Python int by closure).
+`mean_metrics` averages stacked metrics, counting delayed updates (TD3+BC's actor) only on the
+steps they ran.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import functools
 from collections.abc import Callable
 
 import jax
+import numpy as np
 import optax
 
 from activerl.datasets.replay_buffer import sample_batch
@@ -47,6 +50,23 @@ def make_train(update: Callable) -> Callable:
 
     train.__doc__ = f"`n_steps` calls of `{update.__module__}.update` in one lax.scan (see training.py)."
     return train
+
+
+def mean_metrics(metrics: dict) -> dict[str, float]:
+    """The mean of each stacked metric. A group with a `<group>/updated` flag (1 on steps where
+    that part was updated, 0 where it was skipped and its metrics are 0) is averaged over its
+    updated steps only, so a delayed actor's loss is not diluted by the skipped steps."""
+    out = {}
+    for name, values in metrics.items():
+        values = np.asarray(values, np.float64)
+        group = name.split("/", 1)[0]
+        flag = metrics.get(f"{group}/updated")
+        if flag is not None and not name.endswith("/updated"):
+            weight = np.asarray(flag, np.float64)
+            out[name] = float((values * weight).sum() / weight.sum()) if weight.sum() > 0 else float("nan")
+        else:
+            out[name] = float(values.mean())
+    return out
 
 
 def adam_step(tx: optax.GradientTransformation, params, opt_state, grads):

@@ -21,8 +21,11 @@ class RunRecord:
 
     @property
     def label(self) -> str:
-        """How the run is named in tables: the method, with the learner unless it is TD3+BC."""
-        return self.method if self.learner == "td3bc" else f"{self.learner}-{self.method}"
+        """How the run is named in tables: the method, with the learner unless it is TD3+BC,
+        and the variant if any (`finetune+online0.5`)."""
+        name = self.method if self.learner == "td3bc" else f"{self.learner}-{self.method}"
+        variant = self.config.get("variant") or ""
+        return f"{name}+{variant}" if variant else name
 
 
 def find_runs(root: str | Path) -> list[RunRecord]:

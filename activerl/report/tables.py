@@ -26,20 +26,20 @@ def task_table(task: str, by_label: dict, key: str = "score_mean", with_paper: b
     """One row per method: offline (epoch 0), final, last-2 mean, best (each mean ± std over
     seeds), seeds, env steps, % fewer interactions than finetune, and the paper's number."""
     header = ["method", "seeds", "env steps", "offline", "final", "last-2 mean", "best",
-              f"% fewer than {BASELINE}"]
+              f"% fewer than {BASELINE}"]  # a variant's baseline is finetune of the same variant
     if with_paper:
         header.append("paper (D4RL scale)")
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     curves = {label: curve_from_runs(runs, key) for label, runs in by_label.items()}
-    baseline = curves.get(BASELINE)
     for label in sorted(curves, key=_method_order):
         c = curves[label]
-        fewer = None if baseline is None or label == BASELINE else fewer_interactions(c, baseline)
+        base_label = _baseline_for(label, curves)
+        fewer = None if base_label in (None, label) else fewer_interactions(c, curves[base_label])
         row = [label, str(c.scores.shape[0]), str(int(c.env_steps[-1])), _ms(c.scores[:, 0]),
                _ms(final_score(c)), _ms(last_two_score(c)), _ms(best_score(c)),
                "-" if fewer is None else f"{fewer:.1f}"]
         if with_paper:
-            p = paper_value(task, label)
+            p = None if _split_variant(label)[1] else paper_value(task, label)  # a variant is not the paper's
             row.append("" if p is None else f"{p:.1f}")
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
@@ -61,5 +61,20 @@ _ORDER = ["bc-offline", "offline", "finetune", "rnd", "active", "I+R", "I+P", "I
           "active-var", "active-mean", "active-min", "active-max"]
 
 
+def _split_variant(label: str) -> tuple[str, str]:
+    """"finetune+online0.5" -> ("finetune", "online0.5"); ablation names like "A+U" have no variant."""
+    base, sep, variant = label.rpartition("+")
+    return (label, "") if not sep or base in ("I", "A") else (base, variant)
+
+
+def _baseline_for(label: str, curves: dict) -> str | None:
+    """finetune of the same variant where there is one, else the preset finetune."""
+    _, variant = _split_variant(label)
+    if variant and f"{BASELINE}+{variant}" in curves:
+        return f"{BASELINE}+{variant}"
+    return BASELINE if BASELINE in curves else None
+
+
 def _method_order(label: str):
-    return (_ORDER.index(label), label) if label in _ORDER else (len(_ORDER), label)
+    base, variant = _split_variant(label)
+    return (_ORDER.index(base) if base in _ORDER else len(_ORDER), base, variant)

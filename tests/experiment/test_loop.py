@@ -98,8 +98,20 @@ def test_offline_method_evaluates_the_shared_offline_policy(straight, tmp_path):
     assert len(offline) == 1 and comparable(offline)[0] == comparable(metrics)[0]
 
 
+def test_a_variant_has_its_own_directory_and_shares_the_offline_phase(straight):
+    cfg, root, metrics = straight
+    variant = tiny_config("offline", variant="online0.5", learner_online_fraction=0.5)
+    assert variant.run_name == "td3bc-offline+online0.5"
+    lines = run_experiment(variant, root)
+    run = RunDir(run_path(root, cfg.task, cfg.learner, "offline", cfg.seed, variant="online0.5"))
+    assert run.root.parent.name == "td3bc-offline+online0.5" and run.metrics_path.is_file()
+    assert comparable(lines)[0] == comparable(metrics)[0]  # no second offline phase
+
+
 @pytest.mark.parametrize("bad, match", [
     (dict(method="telepathy"), "unknown method"),
+    (dict(variant="../escape"), "variant"),
+    (dict(variant="a b"), "variant"),
     (dict(steps_per_epoch=0), "steps_per_epoch"),
     (dict(epochs=-1), "epochs"),
 ])

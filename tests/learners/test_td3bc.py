@@ -52,3 +52,17 @@ def test_update_uses_the_scheduled_alpha():
     assert float(metrics["actor/alpha"][0]) == pytest.approx(2.5 * np.sqrt(5.0), rel=1e-5)
     assert float(metrics["actor/updated"][1]) == 0.0
     assert float(metrics["actor/alpha"][2]) == pytest.approx(12.5, rel=1e-5)
+
+
+def test_mean_metrics_averages_the_delayed_actor_over_its_own_steps():
+    from activerl.learners.training import mean_metrics
+
+    t = make_dataset()
+    spec, buffer = make_problem(t)
+    state = td3bc.init(jax.random.PRNGKey(0), spec, tiny_config("td3bc"))
+    _, metrics = td3bc.train(state, buffer, 6, jax.random.PRNGKey(1))
+    summary = mean_metrics(metrics)
+    assert summary["actor/alpha"] == pytest.approx(2.5)  # a plain mean would read 1.25
+    assert summary["actor/updated"] == pytest.approx(0.5)
+    assert summary["critic/loss"] == pytest.approx(float(np.mean(metrics["critic/loss"])))
+    assert np.isnan(mean_metrics({"actor/loss": np.zeros(3), "actor/updated": np.zeros(3)})["actor/loss"])

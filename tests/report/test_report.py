@@ -11,11 +11,11 @@ from activerl.report.stats import Curve, curve_from_runs, fewer_interactions, iq
 from activerl.report.tables import task_table
 
 
-def write_run(root, task, method, seed, scores, learner="td3bc", steps_per_epoch=5000):
-    d = root / task / f"{learner}-{method}" / f"seed{seed}"
+def write_run(root, task, method, seed, scores, learner="td3bc", steps_per_epoch=5000, variant=""):
+    d = root / task / (f"{learner}-{method}" + (f"+{variant}" if variant else "")) / f"seed{seed}"
     d.mkdir(parents=True)
     (d / "config.json").write_text(json.dumps({"task": task, "learner": learner, "method": method,
-                                               "seed": seed}))
+                                               "seed": seed, "variant": variant}))
     lines = [{"epoch": e, "env_steps": e * steps_per_epoch, "score_mean": s, "score_d4rl_mean": s / 2}
              for e, s in enumerate(scores)]
     (d / "metrics.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
@@ -80,6 +80,22 @@ def test_tables_and_report_from_run_dirs(tmp_path):
     assert "maze2d-large-hard" in text and "66.7" in text
     assert (path.parent / "learning-curves-ours.png").stat().st_size > 1000
     assert (path.parent / "learning-curves-d4rl.png").is_file()
+
+
+def test_a_variant_is_its_own_row_and_compares_with_finetune_of_the_same_variant(tmp_path):
+    task = "maze2d-large-hard"
+    write_run(tmp_path, task, "finetune", 0, [0, 50, 50])
+    write_run(tmp_path, task, "finetune", 0, [0, 10, 20], variant="online0.5")
+    write_run(tmp_path, task, "active", 0, [0, 20, 30], variant="online0.5")
+    write_run(tmp_path, task, "A+U", 0, [0, 20, 30])
+    by_label = group_runs(find_runs(tmp_path))[task]
+    assert set(by_label) == {"finetune", "finetune+online0.5", "active+online0.5", "A+U"}
+    rows = {line.split("|")[1].strip(): [x.strip() for x in line.strip("|").split("|")]
+            for line in task_table(task, by_label, with_paper=True).splitlines()[2:]}
+    assert list(rows) == ["finetune", "finetune+online0.5", "active+online0.5", "A+U"]
+    assert rows["active+online0.5"][7] == "50.0"  # reaches finetune+online0.5's best 20 at 5k of 10k
+    assert rows["active+online0.5"][8] == ""  # no paper number for a variant
+    assert rows["A+U"][7] == "-"  # never reaches the preset finetune's 50
 
 
 def test_inconsistent_env_steps_are_an_error(tmp_path):
