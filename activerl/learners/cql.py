@@ -16,7 +16,8 @@ alpha' = exp(log alpha') tuned by dual ascent (the paper's Lagrange variant, in 
 code's form; the reference code also clips alpha' to [0, 1e6], a no-op for an exponential).
 
 One `update` computes the critic, actor and temperature losses from the same state (as the
-reference code does), applies one step of each, then the soft target update.
+reference code does), applies one step of each, then the soft target update. The actor and
+temperature losses are SAC's own (`activerl.learners.sac`); only the critic differs.
 
 Note: the pi(.|s') candidates are scored by Q at s, as in the reference code: they are just
 another proposal with a known density, so the estimate stays valid.
@@ -48,6 +49,7 @@ from activerl.learners.networks import (
     standardise,
 )
 from activerl.learners.protocol import LearnerDef, register
+from activerl.learners.sac import actor_loss, temperature_loss
 from activerl.learners.training import adam_step, check_config, make_train, unchanged_by_finetune
 
 
@@ -72,8 +74,10 @@ class CQLConfig:
     tau: float = 0.005
     actor_lr: float = 1e-4
     critic_lr: float = 3e-4
-    # learning rate of the SAC temperature log alpha (auto-tuned to entropy -act_dim)
+    # learning rate of the SAC temperature log alpha
     entropy_lr: float = 1e-4
+    # entropy the temperature is tuned towards; None means -act_dim (SAC's heuristic)
+    target_entropy: float | None = None
     # bounds of the policy's log-std (SAC)
     log_std_min: float = -20.0
     log_std_max: float = 2.0
@@ -177,20 +181,6 @@ def alpha_prime_loss(log_alpha_prime, state: CQLState, gap: jax.Array) -> jax.Ar
     return -penalty(state.config, gap, log_alpha_prime)
 
 
-def actor_loss(params, state: CQLState, batch: Batch, key: jax.Array) -> tuple[jax.Array, dict]:
-    actions, log_prob = _actor(state.config, state.spec).apply(params, batch.observations) \
-        .sample_and_log_prob(key)
-    q = _critic(state.config).apply(state.critic, batch.observations, actions).min(0)
-    alpha = jnp.exp(state.log_alpha)
-    loss = (alpha * log_prob - q).mean()
-    return loss, {"actor/loss": loss, "actor/entropy": -log_prob.mean(), "actor/alpha": alpha}
-
-
-def entropy_loss(log_alpha, state: CQLState, entropy: jax.Array) -> jax.Array:
-    """SAC temperature: alpha grows while the entropy is below -act_dim."""
-    return log_alpha * (entropy - (-state.spec.act_dim))
-
-
 @jax.jit
 def update(state: CQLState, batch: Batch, key: jax.Array) -> tuple[CQLState, dict]:
     """One critic, actor, temperature (and alpha') step from the same state; target update."""
@@ -202,7 +192,7 @@ def update(state: CQLState, batch: Batch, key: jax.Array) -> tuple[CQLState, dic
         state.critic, state, batch, critic_key)
     (_, actor_info), actor_grads = jax.value_and_grad(actor_loss, has_aux=True)(
         state.actor, state, batch, actor_key)
-    alpha_grad = jax.grad(entropy_loss)(state.log_alpha, state, actor_info["actor/entropy"])
+    alpha_grad = jax.grad(temperature_loss)(state.log_alpha, state, actor_info["actor/entropy"])
 
     # --- Apply the steps ---
     critic, critic_opt = adam_step(optax.adam(cfg.critic_lr), state.critic, state.critic_opt, critic_grads)
