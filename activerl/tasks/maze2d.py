@@ -30,6 +30,7 @@ from activerl.datasets.maze_generator import GOAL_RADIUS, d4rl_reset_state, gene
 from activerl.datasets.transforms import prune_region
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.base import ReferenceReturns, ResettableEnv, Task
+from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
 from activerl.tasks.maze_layouts import LAYOUTS, PRUNE_REGIONS, MazeLayout, PruneRegion
 from activerl.tasks.point_mass import SIM_DIM, PointMassSim, ball_in_wall, wall_distance
 
@@ -169,8 +170,7 @@ class Maze2dTask(Task):
         return minari_root() if self._data_root is None else self._data_root
 
     def _suffix(self) -> str:
-        default = self.num_samples == DATASET_SIZES[self.maze] and self.seed == 0
-        return "" if default else f"-n{self.num_samples}-s{self.seed}"
+        return size_seed_suffix(self.num_samples, DATASET_SIZES[self.maze], self.seed)
 
     @property
     def full_dataset_id(self) -> str:
@@ -188,14 +188,6 @@ class Maze2dTask(Task):
                 "generator_version": GENERATOR_VERSION, "maze": self.maze, "horizon": self.horizon,
                 "num_samples": self.num_samples, "seed": self.seed}
 
-    def _check_metadata(self, dataset_id: str, expected: dict) -> None:
-        meta = minari_io.read_sidecar(dataset_id, self.data_root)["metadata"]
-        path = minari_io.dataset_path(dataset_id, self.data_root) / minari_io.SIDECAR
-        for key, value in expected.items():
-            if meta.get(key) != value:
-                raise ValueError(f"{path}: field `metadata.{key}` is {meta.get(key)!r}, task {self.name} "
-                                 f"expects {value!r}; delete {path.parent} to regenerate")
-
     def _write(self, t: Transitions, dataset_id: str, metadata: dict) -> None:
         env = Maze2dEnv(self.maze, self.horizon)
         ref = self.reference_returns_or_none()
@@ -210,14 +202,11 @@ class Maze2dTask(Task):
     def full_dataset(self, progress: bool = True) -> Transitions:
         """The full generated stream (generated and written on first use)."""
         if self._full is None:
-            meta = self._generator_metadata()
-            if minari_io.dataset_exists(self.full_dataset_id, self.data_root):
-                self._check_metadata(self.full_dataset_id, meta)
-                self._full = minari_io.read_minari(self.full_dataset_id, self.data_root)
-            else:
-                t = generate_maze2d(self.layout, self.num_samples, self.seed, self.horizon, progress=progress)
-                self._write(t, self.full_dataset_id, meta)
-                self._full = t
+            self._full = load_or_generate(
+                self.full_dataset_id, self.data_root, self._generator_metadata(), self.name,
+                lambda: generate_maze2d(self.layout, self.num_samples, self.seed, self.horizon,
+                                        progress=progress),
+                self._write)
         return self._full
 
     def offline_dataset(self, progress: bool = True) -> Transitions:
@@ -226,14 +215,11 @@ class Maze2dTask(Task):
         if self._offline is None:
             meta = {**self._generator_metadata(), "region": self.region.name,
                     "region_rule_d4rl": self.region.description, "derived_from": self.full_dataset_id}
-            if minari_io.dataset_exists(self.dataset_id, self.data_root):
-                self._check_metadata(self.dataset_id, meta)
-                self._offline = minari_io.read_minari(self.dataset_id, self.data_root)
-            else:
-                t = prune_region(self.full_dataset(progress), self.inside_region,
-                                 region_name=f"{self.name} ({self.region.description})")
-                self._write(t, self.dataset_id, meta)
-                self._offline = t
+            self._offline = load_or_generate(
+                self.dataset_id, self.data_root, meta, self.name,
+                lambda: prune_region(self.full_dataset(progress), self.inside_region,
+                                     region_name=f"{self.name} ({self.region.description})"),
+                self._write)
         return self._offline
 
     def candidate_pool(self) -> Transitions:
