@@ -13,7 +13,7 @@ class RunArgs:
     """Run the offline phase (cached) and the active epochs of one method on one task."""
 
     task: str  # e.g. maze2d-large-hard (`activerl data list` shows them all)
-    method: str = "active"  # offline, finetune, rnd, active, I+R ... A+U, active-{max,mean,min,var}
+    method: str = "active"  # offline, finetune, rnd, active, I+R..A+U, active-{max,mean,min,var}, restricted
     learner: str = "td3bc"  # td3bc, iql, cql, bc
     seeds: tuple[int, ...] = (0,)  # one run per seed, one after the other
     protocol: str = "cpu"  # cpu (fits 2 cores) or paper (the appendix's compute)
@@ -32,6 +32,8 @@ class RunArgs:
     noise_scale: float | None = None  # override beta (candidate-action noise)
     threshold_percentile: float | None = None  # override the early-stop percentile
     max_trajectory_steps: int | None = None  # override the per-trajectory cap
+    reach_tolerance: float | None = None  # restricted: override the travel tolerance (maze: (x, y) units)
+    reach_max_steps: int | None = None  # restricted: override the travel-step cap
     variant: str | None = None  # label runs that depart from the preset: dir `<learner>-<method>+<variant>`
     progress: bool = True  # show a progress bar
     tensorboard: bool = False  # also write TensorBoard event files (needs the `tensorboard` extra)
@@ -39,7 +41,8 @@ class RunArgs:
 
 TOP_LEVEL = ("epochs", "steps_per_epoch", "offline_steps", "learner_steps_per_epoch", "model_fit_steps",
              "model_refit_steps", "eval_episodes", "num_samples", "learner_online_fraction", "variant")
-AGENT_LEVEL = ("epsilon", "noise_scale", "threshold_percentile", "max_trajectory_steps")
+AGENT_LEVEL = ("epsilon", "noise_scale", "threshold_percentile", "max_trajectory_steps", "reach_tolerance",
+               "reach_max_steps")
 
 
 def configs_from_args(args: RunArgs) -> list:

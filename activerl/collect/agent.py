@@ -15,6 +15,17 @@ and whether to stop, and you tell it what happened.
         obs, steps = next_obs, steps + 1
     agent.refit()                                       # new data -> buffer -> models, threshold
 
+Where the agent cannot reset to a chosen state (start rule "reach", the paper's fixed initial
+state distribution), the environment resets from rho and the agent first travels:
+
+    i = agent.propose_start(candidate_observations)     # the most uncertain candidate
+    target, cluster = agent.propose_travel_target(candidate_observations[i])
+    travel = 0
+    while not agent.travel_reached(obs, target) and travel < config.reach_max_steps:
+        action = agent.propose_travel_action(obs, target)   # goal-conditioned policy
+        ... step and `observe` as above (travel steps are interactions too) ...
+    # then the loop above, from where the travel ended
+
 Randomness comes from `seed` and can be re-derived per epoch with `reseed`, so an experiment
 that resumes from a checkpoint draws exactly what an uninterrupted one would.
 """
@@ -28,6 +39,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from activerl.collect.config import AgentConfig
+from activerl.collect.goal_policy import GoalPolicy
+from activerl.collect.start_clusters import StartClusters
 from activerl.datasets.replay_buffer import ReplayBuffer
 from activerl.datasets.transitions import Transitions
 from activerl.learners.protocol import LearnerDef
@@ -62,9 +75,14 @@ def _scoring_functions(learner: LearnerDef, model: UncertaintyDef, num_actions: 
 
 class ActiveAgent:
     def __init__(self, config: AgentConfig, learner: LearnerDef, learner_state, model: UncertaintyDef,
-                 model_state, buffer: ReplayBuffer, seed: int, action_low=-1.0, action_high=1.0):
+                 model_state, buffer: ReplayBuffer, seed: int, action_low=-1.0, action_high=1.0,
+                 goal_policy: GoalPolicy | None = None, clusters: StartClusters | None = None):
         config.validate()
+        if config.start == "reach" and (goal_policy is None or clusters is None):
+            raise ValueError("start rule 'reach' needs a `goal_policy` and `clusters` (built in the "
+                             f"offline phase); got goal_policy={goal_policy!r}, clusters={clusters!r}")
         self.config = config
+        self.goal_policy, self.clusters = goal_policy, clusters
         self.learner, self.learner_state = learner, learner_state
         self.model, self.model_state = model, model_state
         self.buffer = buffer
@@ -122,9 +140,26 @@ class ActiveAgent:
         candidates = np.asarray(candidates, np.float32)
         if candidates.ndim != 2 or len(candidates) == 0:
             raise ValueError(f"Expect candidates of shape [N >= 1, obs_dim], actually: {candidates.shape}")
-        if self.config.start == "active":
+        if self.config.start in ("active", "reach"):
             return int(np.argmax(self.state_uncertainties(candidates)))
         return int(self.rng.integers(len(candidates)))
+
+    def propose_travel_target(self, candidate: np.ndarray) -> tuple[np.ndarray, int]:
+        """Start rule "reach": a random offline state of the cluster nearest `candidate`: (state, cluster)."""
+        return self.clusters.sample_target(candidate, self.rng)
+
+    def propose_travel_action(self, obs: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """Start rule "reach": the goal-conditioned policy's action from `obs` towards `target`."""
+        action = self.goal_policy.action(obs, target)
+        if not np.all(np.isfinite(action)):
+            raise FloatingPointError(f"non-finite travel action {action} in state {np.asarray(obs)} "
+                                     f"towards {np.asarray(target)}")
+        return np.clip(action, self.action_low, self.action_high)
+
+    def travel_reached(self, obs: np.ndarray, target: np.ndarray) -> bool:
+        """Start rule "reach": within `reach_tolerance` of `target` in goal space."""
+        gap = self.goal_policy.goal_of(obs) - self.goal_policy.goal_of(target)
+        return bool(np.linalg.norm(gap) <= self.config.reach_tolerance)
 
     def propose_action(self, obs: np.ndarray) -> np.ndarray:
         """pi: the action to execute in `obs`."""

@@ -2,7 +2,11 @@
 
 Each trajectory: pick a start (I), `reset_to` it (or `reset` for rho), act with pi until
 beta stops it, the episode terminates, the horizon or the per-trajectory cap is reached, or
-the budget runs out. Flags on the last transition of a trajectory:
+the budget runs out. Under the "reach" start rule the trajectory begins with `reset` (rho) and a
+travel phase: the goal-conditioned policy heads for a state of the cluster nearest the most
+uncertain candidate until it is within `reach_tolerance` or `reach_max_steps` have passed; its
+steps are ordinary transitions of the trajectory (budget-counted, collected, flagged alike).
+Flags on the last transition of a trajectory:
 
 | why it stopped          | terminals | timeouts |
 |-------------------------|-----------|----------|
@@ -25,16 +29,22 @@ from activerl.tasks.base import ResettableEnv, Task
 @dataclasses.dataclass
 class TrajectoryRecord:
     start_observation: list[float]
-    start_uncertainty: float  # of the chosen start, under the model used to choose it
+    start_uncertainty: float  # of the chosen start (reach: where exploration began), under the model
     candidates_max_uncertainty: float | None  # None when the start came from rho
     candidates_median_uncertainty: float | None
-    length: int
+    length: int  # all steps, travel included
     stop_reason: str  # "known", "terminal", "horizon", "cap", "budget"
     episode_return: float
     explored_steps: int  # steps whose action came from the exploration rule
     mean_uncertainty: float  # state uncertainty along the trajectory
     final_uncertainty: float
     threshold: float
+    # "reach" start rule only (else 0 / None): steps of the travel phase, the target state, its
+    # cluster, and whether the tolerance was reached (False: the cap or the episode ended it).
+    travel_steps: int = 0
+    travel_target: list[float] | None = None
+    travel_cluster: int | None = None
+    travel_reached: bool | None = None
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -43,17 +53,32 @@ class TrajectoryRecord:
 class Collector:
     def __init__(self, task: Task, env: ResettableEnv, agent: ActiveAgent):
         self.task, self.env, self.agent = task, env, agent
+        self._sim_states: list[np.ndarray] = []  # of the collection in progress
 
-    def _start(self) -> tuple[np.ndarray, float | None, float | None]:
+    def _start(self) -> tuple[np.ndarray, float | None, float | None, tuple[np.ndarray, int] | None]:
+        """(observation, candidates' max and median uncertainty, travel (target, cluster) or None)."""
         agent = self.agent
-        if agent.config.start == "rho":
+        if agent.config.start in ("rho", "reach"):
             obs, _ = self.env.reset(seed=int(agent.rng.integers(2**31)))
-            return obs, None, None
+            if agent.config.start == "rho":
+                return obs, None, None, None
         sims, cand_obs = self.task.candidate_states(agent.rng, agent.config.num_candidates)
         scores = agent.state_uncertainties(cand_obs)
         index = agent.propose_start(cand_obs)
+        if agent.config.start == "reach":
+            travel = agent.propose_travel_target(cand_obs[index])
+            return obs, float(scores.max()), float(np.median(scores)), travel
         obs, _ = self.env.reset_to(sims[index])
-        return obs, float(scores.max()), float(np.median(scores))
+        return obs, float(scores.max()), float(np.median(scores)), None
+
+    def _step(self, obs, action, remaining: int) -> tuple[np.ndarray, float, bool, str | None]:
+        """One environment step: (next_obs, reward, terminated, why the trajectory must end or None).
+        The caller records the transition once it knows whether it stops there."""
+        self._sim_states.append(self.env.sim_state())
+        next_obs, reward, terminated, truncated, _ = self.env.step(action)
+        reason = ("terminal" if terminated else "horizon" if truncated
+                  else "budget" if remaining == 1 else None)
+        return next_obs, float(reward), bool(terminated), reason
 
     def collect(self, budget: int, first_episode_id: int) -> tuple[Transitions, list[TrajectoryRecord]]:
         """Exactly `budget` transitions (never more), with episode ids from `first_episode_id`."""
@@ -61,32 +86,39 @@ class Collector:
             raise ValueError(f"Expect `budget` to be positive, actually: {budget}")
         agent = self.agent
         records: list[TrajectoryRecord] = []
-        sim_states: list[np.ndarray] = []
+        self._sim_states = []
         remaining = budget
         cap = agent.config.max_trajectory_steps
         while remaining > 0:
-            obs, cand_max, cand_median = self._start()
+            obs, cand_max, cand_median, travel = self._start()
             start_obs = np.asarray(obs, np.float64)
+            ret, reason, travel_steps, reached = 0.0, None, 0, None
+
+            # --- Travel ("reach" only): towards the target, until near it or capped ---
+            if travel is not None:
+                target = travel[0]
+                reached = agent.travel_reached(obs, target)
+                while not reached and reason is None and travel_steps < agent.config.reach_max_steps:
+                    action = agent.propose_travel_action(obs, target)
+                    next_obs, reward, terminated, reason = self._step(obs, action, remaining)
+                    travel_steps, remaining, ret = travel_steps + 1, remaining - 1, ret + reward
+                    reached = agent.travel_reached(next_obs, target)
+                    agent.observe(obs, action, reward, next_obs, terminal=terminated,
+                                  timeout=reason is not None and not terminated)
+                    obs = next_obs
+
+            # --- Explore with pi until beta (or the episode, the cap, the budget) stops ---
             agent.should_stop(obs, 0)  # scores the start; never stops before min_trajectory_steps >= 1
             uncertainties = [agent.last_state_uncertainty]
-            steps, ret, explored, reason = 0, 0.0, 0, None
+            steps, explored = 0, 0
             while reason is None:
                 action = agent.propose_action(obs)
                 explored += agent.last_action_explored
-                sim_states.append(self.env.sim_state())
-                next_obs, reward, terminated, truncated, _ = self.env.step(action)
-                steps += 1
-                remaining -= 1
-                ret += float(reward)
-                if terminated:
-                    reason = "terminal"
-                elif truncated:
-                    reason = "horizon"
-                elif remaining == 0:
-                    reason = "budget"
-                elif agent.should_stop(next_obs, steps):
+                next_obs, reward, terminated, reason = self._step(obs, action, remaining)
+                steps, remaining, ret = steps + 1, remaining - 1, ret + reward
+                if reason is None and agent.should_stop(next_obs, steps):
                     reason = "cap" if cap is not None and steps >= cap else "known"
-                else:
+                elif reason is None:
                     uncertainties.append(agent.last_state_uncertainty)
                 agent.observe(obs, action, reward, next_obs, terminal=terminated,
                               timeout=reason is not None and not terminated)
@@ -96,14 +128,19 @@ class Collector:
                 start_uncertainty=uncertainties[0],
                 candidates_max_uncertainty=cand_max,
                 candidates_median_uncertainty=cand_median,
-                length=steps,
+                length=travel_steps + steps,
                 stop_reason=reason,
                 episode_return=ret,
                 explored_steps=int(explored),
                 mean_uncertainty=float(np.mean(uncertainties)),
                 final_uncertainty=agent.last_state_uncertainty,
                 threshold=agent.threshold,
+                travel_steps=travel_steps,
+                travel_target=None if travel is None else [float(x) for x in travel[0]],
+                travel_cluster=None if travel is None else int(travel[1]),
+                travel_reached=reached,
             ))
         collected = agent.take_pending(first_episode_id)
-        collected = dataclasses.replace(collected, sim_states=np.stack(sim_states), source="<collected>")
+        collected = dataclasses.replace(collected, sim_states=np.stack(self._sim_states),
+                                        source="<collected>")
         return collected, records

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
-START_RULES = ("active", "random", "rho")
+START_RULES = ("active", "random", "rho", "reach")
 EXPLORATION_RULES = ("uncertainty", "policy", "random")
 TERMINATION_RULES = ("uncertainty", "horizon")
 
@@ -12,7 +12,10 @@ TERMINATION_RULES = ("uncertainty", "horizon")
 @dataclasses.dataclass(frozen=True)
 class AgentConfig:
     # I: "active" starts at the most uncertain of `num_candidates` states drawn from rho-hat
-    # (the paper), "random" at a random one of them, "rho" from the original reset.
+    # (the paper), "random" at a random one of them, "rho" from the original reset. "reach"
+    # cannot reset to a chosen state: it resets from rho and travels with a goal-conditioned
+    # policy to a random state of the cluster nearest the most uncertain candidate (the paper's
+    # fixed-initial-state variant), then explores; travel steps count against the budget.
     start: str = "active"
     # N: candidate initial states drawn from rho-hat for each trajectory.
     num_candidates: int = 20
@@ -39,6 +42,11 @@ class AgentConfig:
     min_trajectory_steps: int = 10
     # Cap on one trajectory's length (the reference code uses 200); None = task horizon.
     max_trajectory_steps: int | None = 200
+    # "reach" only: travel ends once the goal-space distance (maze: the (x, y) distance) to the
+    # target is at most this, or after `reach_max_steps` steps; exploration begins either way.
+    # `min_trajectory_steps` and `max_trajectory_steps` count exploration steps only.
+    reach_tolerance: float = 0.5
+    reach_max_steps: int = 200
 
     def validate(self) -> None:
         """Raise a ValueError naming the first bad field."""
@@ -74,6 +82,10 @@ class AgentConfig:
                 f"Expect `max_trajectory_steps` >= `min_trajectory_steps` ({self.min_trajectory_steps}), "
                 f"actually: {self.max_trajectory_steps}"
             )
+        if not self.reach_tolerance >= 0:
+            raise ValueError(f"Expect `reach_tolerance` >= 0, actually: {self.reach_tolerance}")
+        if self.reach_max_steps < 0:
+            raise ValueError(f"Expect `reach_max_steps` >= 0, actually: {self.reach_max_steps}")
         if self.threshold_sample_size < 1:
             raise ValueError(
                 f"Expect `threshold_sample_size` >= 1, actually: {self.threshold_sample_size}"

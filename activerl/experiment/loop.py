@@ -1,7 +1,9 @@
 """Algorithm 2 of the paper's appendix as one loop; every method is a preset of it.
 
     offline phase (cached, shared by every method with the same task, learner and seed):
-        train the learner N_offline steps and fit the uncertainty model on the offline data
+        train the learner N_offline steps and fit the uncertainty model on the offline data;
+        for the "reach" start rule (method `restricted`) also train the goal-conditioned travel
+        policy and cluster the offline states
     for epoch = 1..E:
         collect exactly X transitions with the active agent mu = (I, pi, beta)
         append them to the buffer
@@ -17,6 +19,8 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import hashlib
+import json
 import time
 from pathlib import Path
 
@@ -25,6 +29,8 @@ import numpy as np
 
 from activerl.collect.agent import ActiveAgent
 from activerl.collect.collector import Collector
+from activerl.collect.goal_policy import GoalPolicy, GoalPolicyConfig, train_goal_policy
+from activerl.collect.start_clusters import StartClusterConfig, StartClusters, cluster_states
 from activerl.datasets.replay_buffer import BufferArrays, ReplayBuffer
 from activerl.datasets.transitions import DataSpec, Transitions
 from activerl.experiment.config import ExperimentConfig
@@ -34,12 +40,13 @@ from activerl.experiment.progress import NullProgress
 from activerl.experiment.run_dir import RunDir, offline_path, run_path_for
 from activerl.files import atomic_write_json, read_json
 from activerl.learners.protocol import get_learner
+from activerl.learners.td3bc import TD3BCConfig
 from activerl.learners.training import mean_metrics
 from activerl.tasks import get_task
 from activerl.uncertainty.protocol import get_uncertainty_model
 
 # Purposes folded into the per-(seed, epoch) key, so no two uses share random numbers.
-_LEARNER_INIT, _LEARNER_TRAIN, _MODEL_INIT, _MODEL_FIT = range(4)
+_LEARNER_INIT, _LEARNER_TRAIN, _MODEL_INIT, _MODEL_FIT, _GOAL_POLICY, _CLUSTERS = range(6)
 
 
 def _key(seed: int, epoch: int, purpose: int) -> jax.Array:
@@ -121,6 +128,64 @@ def offline_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataS
     return learner_state, evaluation, model_state
 
 
+def reach_configs(cfg: ExperimentConfig, task) -> tuple[GoalPolicyConfig, StartClusterConfig]:
+    """How the experiment sizes the "reach" artefacts: the goal policy (TD3+BC, whatever the
+    experiment's learner) gets the offline learner's gradient steps, hidden sizes and batch size;
+    maze goals are (x, y) positions, other tasks' the whole observation; the clusters take the
+    defaults of `StartClusterConfig`."""
+    sizes = {k: getattr(cfg.learner_config, k) for k in ("hidden_dims", "batch_size")
+             if hasattr(cfg.learner_config, k)}
+    goal = GoalPolicyConfig(goal="xy" if task.family == "maze2d" else "state",
+                            train_steps=max(cfg.offline_steps, 1), learner=TD3BCConfig(**sizes))
+    return goal, StartClusterConfig()
+
+
+def _artefact_key(cfg: ExperimentConfig, config) -> str:
+    """A short hash of what a "reach" artefact depends on (as `ExperimentConfig.offline_key`)."""
+    spec = {"task": cfg.task, "num_samples": cfg.num_samples, "dataset_seed": cfg.dataset_seed,
+            "seed": cfg.seed, "config": dataclasses.asdict(config)}
+    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:10]
+
+
+def reach_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataSpec, runs_root: Path,
+                progress) -> tuple[GoalPolicy, StartClusters]:
+    """The goal policy and the start clusters of the "reach" start rule, from the shared cache or
+    built now and cached (under _offline/, beside the offline learner)."""
+    goal_cfg, cluster_cfg = reach_configs(cfg, task)
+    gdir = offline_path(runs_root, cfg.task, "goal", "td3bc", _artefact_key(cfg, goal_cfg))
+    if GoalPolicy.is_saved(gdir):
+        goal_policy = GoalPolicy.load(gdir)
+    else:
+        progress.phase("offline: training the goal policy", goal_cfg.train_steps)
+        last = {}
+
+        def on_chunk(n, metrics):
+            last.update(mean_metrics(metrics))
+            progress.advance(n)
+
+        t0 = time.time()
+        goal_policy = train_goal_policy(offline, goal_cfg, _key(cfg.seed, 0, _GOAL_POLICY), spec.action_low,
+                                        spec.action_high, chunk=cfg.train_chunk, on_chunk=on_chunk)
+        atomic_write_json(gdir / "training.json", {"config": dataclasses.asdict(goal_cfg), "metrics": last,
+                                                   "wall_train_s": time.time() - t0})
+        goal_policy.save(gdir)  # its info file, written last, marks the cache entry complete
+
+    cdir = offline_path(runs_root, cfg.task, "clusters", "louvain", _artefact_key(cfg, cluster_cfg))
+    if (cdir / "clusters.npz").is_file():
+        clusters = StartClusters.load(cdir / "clusters.npz")
+    else:
+        progress.phase("offline: clustering the offline states", 1)
+        seed = int(np.random.SeedSequence([cfg.seed, _CLUSTERS]).generate_state(1)[0])
+        t0 = time.time()
+        clusters = cluster_states(offline.observations, cluster_cfg, seed)
+        atomic_write_json(cdir / "clusters.json", {"config": dataclasses.asdict(cluster_cfg), "seed": seed,
+                                                   "num_clusters": clusters.num_clusters,
+                                                   "wall_s": time.time() - t0})
+        clusters.save(cdir / "clusters.npz")
+        progress.advance(1)
+    return goal_policy, clusters
+
+
 def _eval_seed(seed: int, epoch: int) -> int:
     return 1_000_003 * (seed + 1) + epoch
 
@@ -152,7 +217,18 @@ def _collection_summary(new: Transitions, records) -> dict:
         "start_uncertainty_mean": float(np.nanmean([r.start_uncertainty for r in records])),
         "collected_reward_sum": float(new.rewards.sum()),
         "collected_rewarding_fraction": float((new.rewards > 0).mean()),
+        **_travel_summary(new, records),
     }
+
+
+def _travel_summary(new: Transitions, records) -> dict:
+    """Start rule "reach" only: how much of the budget went to travel, and how often it arrived."""
+    travelled = [r for r in records if r.travel_target is not None]
+    if not travelled:
+        return {}
+    return {"travel_fraction": float(sum(r.travel_steps for r in travelled) / max(len(new), 1)),
+            "travel_steps_mean": float(np.mean([r.travel_steps for r in travelled])),
+            "travel_reached_fraction": float(np.mean([bool(r.travel_reached) for r in travelled]))}
 
 
 def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = False,
@@ -200,8 +276,12 @@ def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = 
     if not get_method(cfg.method).collects:
         return run.read_metrics()
 
+    goal_policy = clusters = None
+    if cfg.agent.start == "reach":
+        goal_policy, clusters = reach_phase(cfg, task, offline, spec, runs_root, progress)
     agent = ActiveAgent(cfg.agent, learner, learner_state, model, model_state, buffer, seed=cfg.seed,
-                        action_low=spec.action_low, action_high=spec.action_high)
+                        action_low=spec.action_low, action_high=spec.action_high,
+                        goal_policy=goal_policy, clusters=clusters)
     env = task.make_env()
     collector = Collector(task, env, agent)
     board = None

@@ -9,6 +9,13 @@
 | I+R / I+P / I+U | rho      | random / policy / unc.| uncertainty      | representation |
 | A+R / A+P / A+U | active   | random / policy / unc.| uncertainty      | representation |
 | active-<metric> | as active, with the ensemble's metric max / mean / min / var           |
+| restricted      | reach    | uncertainty           | uncertainty      | representation |
+
+`restricted` is the paper's "fixed initial state distribution" variant (appendix): the agent
+may only reset from rho, so each trajectory first travels with a goal-conditioned TD3+BC policy
+to a random offline state of the cluster (Louvain, over a kNN graph of the offline states)
+nearest the most uncertain candidate, then explores as `active` does. Its goal policy and
+clusters are built once in the offline phase and cached beside the offline learner.
 
 Note: the paper does not say how the ablations terminate; here all six keep the uncertainty
 threshold of the full method, so only the named component changes. Under `finetune` and
@@ -48,6 +55,7 @@ def _build() -> dict[str, Method]:
         "rnd": Method("rnd", True, start="rho", exploration="uncertainty", termination="horizon",
                       model="rnd"),
         "active": Method("active", True),
+        "restricted": Method("restricted", True, start="reach"),
     }
     for s_code, start in (("I", "rho"), ("A", "active")):
         for p_code, exploration in (("R", "random"), ("P", "policy"), ("U", "uncertainty")):

@@ -59,6 +59,8 @@ def test_metrics_budget_and_files(straight):
         records = json.loads((run.collected_dir / f"epoch_{epoch:03d}.json").read_text())["trajectories"]
         assert sum(r["length"] for r in records) == cfg.steps_per_epoch
     assert (run.latest_checkpoint() / "buffer.npz").is_file()
+    # only the reach start rule (method `restricted`) builds a goal policy and clusters
+    assert not list((root / cfg.task / "_offline").glob("goal-*")) and "travel_fraction" not in metrics[1]
 
 
 def test_resume_after_a_kill_mid_epoch_equals_an_uninterrupted_run(straight, tmp_path):
