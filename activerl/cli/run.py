@@ -13,10 +13,11 @@ class RunArgs:
     """Run the offline phase (cached) and the active epochs of one method on one task."""
 
     task: str  # e.g. maze2d-large-hard (`activerl data list` shows them all)
-    method: str = "active"  # offline, finetune, rnd, active, I+R..A+U, active-{max,mean,min,var}, restricted
+    method: str = "active"  # offline, finetune, rnd, active, I+R..A+U, active-{max,mean,min,var},
+    # restricted; online-td3 and online-active (no offline data: use protocol online)
     learner: str = "td3bc"  # td3bc, iql, cql, bc
     seeds: tuple[int, ...] = (0,)  # one run per seed, one after the other
-    protocol: str = "cpu"  # cpu (fits 2 cores) or paper (the appendix's compute)
+    protocol: str = "cpu"  # cpu (fits 2 cores), paper (the appendix's compute) or online (zero dataset)
     runs_dir: str = "runs"  # root of the run directories
     resume: bool = False  # continue runs from their last epoch checkpoint
     epochs: int | None = None  # override the protocol's epoch count

@@ -222,13 +222,16 @@ class ActiveAgent:
 
     def refit(self, model_steps: int = 1000, learner_steps: int = 0) -> dict:
         """Move recorded transitions into the buffer, refit the uncertainty model (and, if asked,
-        train the policy), then recompute the threshold. Returns a few statistics."""
+        train the policy), then recompute the threshold. Returns a few statistics. With an empty
+        buffer (an agent without offline data that has observed nothing yet) nothing is fitted."""
         first_id = int(self.buffer.episode_ids[: self.buffer.size].max() + 1) if self.buffer.size else 0
         new = self.take_pending(first_id)
         stats = {"new_transitions": len(new)}
         if len(new):
             self.buffer.add(new, mark_recent=True)
             stats["new_uncertainty_before"] = float(self.state_uncertainties(new.observations).mean())
+        if self.buffer.size == 0:
+            model_steps = learner_steps = 0
         arrays = self.buffer.arrays()
         if model_steps > 0:
             self.model_state, _ = self.model.fit(self.model_state, arrays, model_steps, self._next_key())

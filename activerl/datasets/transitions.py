@@ -122,6 +122,16 @@ class DataSpec:
             obs_std=tuple(float(x) for x in std),
         )
 
+    @staticmethod
+    def without_statistics(obs_dim: int, act_dim: int, action_low, action_high) -> DataSpec:
+        """For a run without offline data (the online variant): dimensions and action bounds from
+        the environment, zero mean and unit std, so standardising with this spec is the identity."""
+        low = np.broadcast_to(np.asarray(action_low, np.float64), (act_dim,))
+        high = np.broadcast_to(np.asarray(action_high, np.float64), (act_dim,))
+        return DataSpec(obs_dim=int(obs_dim), act_dim=int(act_dim),
+                        action_low=tuple(float(x) for x in low), action_high=tuple(float(x) for x in high),
+                        obs_mean=(0.0,) * obs_dim, obs_std=(1.0,) * obs_dim)
+
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 

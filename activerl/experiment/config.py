@@ -20,6 +20,29 @@ from activerl.uncertainty.protocol import get_uncertainty_model
 
 VARIANT_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._=-]*")
 
+# Fields added to a nested config after offline phases had been cached under hashes of it:
+# (class name, field). `key_dict` leaves such a field out while it holds its default, so every
+# config that existed before the field keeps its cache key (its offline phase is still found).
+FIELDS_ADDED_LATER = frozenset({("TD3BCConfig", "bc_weight")})
+
+
+def key_dict(value):
+    """`dataclasses.asdict(value)` for cache keys: recursive, minus `FIELDS_ADDED_LATER` at their
+    default."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        out = {}
+        for f in dataclasses.fields(value):
+            v = getattr(value, f.name)
+            if (type(value).__name__, f.name) in FIELDS_ADDED_LATER and v == f.default:
+                continue
+            out[f.name] = key_dict(v)
+        return out
+    if isinstance(value, (list, tuple)):
+        return type(value)(key_dict(v) for v in value)
+    if isinstance(value, dict):
+        return {k: key_dict(v) for k, v in value.items()}
+    return value
+
 
 @dataclasses.dataclass(frozen=True)
 class ExperimentConfig:
@@ -31,7 +54,7 @@ class ExperimentConfig:
     epochs: int  # E: collect-train-refit-evaluate rounds
     steps_per_epoch: int  # X: environment steps collected per epoch (exactly)
     offline_steps: int  # learner gradient steps in the offline phase
-    learner_steps_per_epoch: int  # Y: learner gradient steps after each epoch's collection
+    learner_steps_per_epoch: int  # Y: learner steps after each epoch's collection (online: ratio * X)
     model: str  # uncertainty model the agent scores with
     model_fit_steps: int  # its training steps in the offline phase
     model_refit_steps: int  # its training steps after each epoch
@@ -77,6 +100,26 @@ class ExperimentConfig:
         if self.train_chunk <= 0:
             raise ValueError(f"Expect `train_chunk` to be positive, actually: {self.train_chunk}")
         self.agent.validate()
+        if not get_method(self.method).offline_data:
+            self._validate_from_scratch()
+
+    def _validate_from_scratch(self) -> None:
+        """A method without offline data has nothing to train on, fit on or standardise with
+        before its first collection, and no offline states to travel to."""
+        where = f"method {self.method!r} starts without offline data"
+        for name in ("offline_steps", "model_fit_steps"):
+            if getattr(self, name) != 0:
+                raise ValueError(f"Expect `{name}` = 0 ({where}; use protocol 'online'), "
+                                 f"actually: {getattr(self, name)}")
+        if self.learner_steps_per_epoch <= 0:
+            raise ValueError(f"Expect `learner_steps_per_epoch` to be positive ({where}: the policy "
+                             f"would stay random), actually: {self.learner_steps_per_epoch}")
+        if getattr(self.learner_config, "normalize_obs", False):
+            raise ValueError(f"Expect `normalize_obs` = False ({where}: there are no statistics to "
+                             f"standardise observations with), actually: True")
+        if self.agent.start == "reach":
+            raise ValueError(f"Expect `agent.start` other than 'reach' ({where}: reach travels to "
+                             "offline states)")
 
     @property
     def run_name(self) -> str:
@@ -112,10 +155,10 @@ class ExperimentConfig:
         common = {"task": self.task, "num_samples": self.num_samples, "dataset_seed": self.dataset_seed,
                   "seed": self.seed}
         if part == "learner":
-            spec = {**common, "learner": self.learner, "config": dataclasses.asdict(self.learner_config),
+            spec = {**common, "learner": self.learner, "config": key_dict(self.learner_config),
                     "steps": self.offline_steps, "eval_episodes": self.eval_episodes}
         else:
-            spec = {**common, "model": self.model, "config": dataclasses.asdict(self.model_config),
+            spec = {**common, "model": self.model, "config": key_dict(self.model_config),
                     "steps": self.model_fit_steps}
         return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:10]
 
@@ -143,16 +186,24 @@ def make_config(task: str, method: str, learner: str = "td3bc", seed: int = 0, p
     model_params = dict(model_overrides or {})
     if m.metric is not None:
         model_params.setdefault("metric", m.metric)
-    if learner not in p.learner_steps_per_epoch:
+    if m.updates_per_transition is None and learner not in p.learner_steps_per_epoch:
         raise ValueError(f"protocol {protocol!r} has no Y for learner {learner!r}")
+    learner_fields = {f.name for f in dataclasses.fields(ldef.config_cls)}
+    missing = sorted(k for k, _ in m.learner_defaults if k not in learner_fields)
+    if missing:
+        raise ValueError(f"method {method!r} sets learner field(s) {missing}, which learner {learner!r} "
+                         f"has not (`learner`); use one that has, e.g. td3bc")
+    steps_per_epoch = overrides.get("steps_per_epoch", p.steps_per_epoch)
+    learner_steps = (p.learner_steps_per_epoch[learner] if m.updates_per_transition is None
+                     else m.updates_per_transition * steps_per_epoch)
     fields = dict(
         task=task, method=method, learner=learner, seed=seed, protocol=protocol,
         epochs=epochs_for(p, task, task_obj.family), steps_per_epoch=p.steps_per_epoch,
-        offline_steps=p.offline_steps, learner_steps_per_epoch=p.learner_steps_per_epoch[learner],
+        offline_steps=p.offline_steps, learner_steps_per_epoch=learner_steps,
         model=model_name, model_fit_steps=p.model_fit_steps, model_refit_steps=p.model_refit_steps,
         refit_recent_fraction=p.refit_recent_fraction, eval_episodes=p.eval_episodes,
         agent=make_agent_config(m, task_obj.family, ldef.stochastic, **(agent_overrides or {})),
-        learner_config=ldef.config_cls(**(learner_overrides or {})),
+        learner_config=ldef.config_cls(**{**dict(m.learner_defaults), **(learner_overrides or {})}),
         model_config=mdef.config_cls(**model_params),
     )
     unknown = set(overrides) - set(fields) - {"num_samples", "dataset_seed", "train_chunk",

@@ -11,6 +11,16 @@
         refit the uncertainty model (a share of each batch from the newest data)
         evaluate from rho, log one metrics line, checkpoint
 
+Methods without offline data (`online-td3`, `online-active`, the paper's zero-dataset variant)
+replace the offline phase with `scratch_phase`: the learner and the model stay at their random
+init, epoch 0 evaluates that untrained policy, nothing is cached, and the buffer starts empty
+(it holds only collected data). The first epoch therefore collects with the random policy and
+the untrained model, and its early-stop threshold is -inf ("nothing is known": no uncertainty
+stop); all training comes after that collection, so nothing samples an empty buffer. There is
+no fine-tuning schedule either (nothing was pre-trained). The paper's online loop updates after
+every transition; collecting X transitions and then training Y = ratio * X steps approximates it
+with the same updates per transition, the policy acting X steps between refreshes.
+
 All randomness of epoch e derives from (seed, e), so a run resumed from the checkpoint of epoch
 e - 1 computes exactly what an uninterrupted run does.
 """
@@ -33,7 +43,7 @@ from activerl.collect.goal_policy import GoalPolicy, GoalPolicyConfig, train_goa
 from activerl.collect.start_clusters import StartClusterConfig, StartClusters, cluster_states
 from activerl.datasets.replay_buffer import BufferArrays, ReplayBuffer
 from activerl.datasets.transitions import DataSpec, Transitions
-from activerl.experiment.config import ExperimentConfig
+from activerl.experiment.config import ExperimentConfig, key_dict
 from activerl.experiment.evaluation import evaluate
 from activerl.experiment.methods import get_method
 from activerl.experiment.progress import NullProgress
@@ -60,6 +70,8 @@ def _chunks(total: int, chunk: int) -> list[int]:
 def _train_in_chunks(train_fn, state, arrays: BufferArrays, n_steps: int, key, chunk: int, progress):
     """`train_fn(state, arrays, n, key)` in chunks of `chunk` steps (one compile per chunk size);
     returns the state and the mean of each metric over the last chunk."""
+    if n_steps > 0 and int(arrays.size) == 0:  # sampling below size 0 would silently read padding
+        raise ValueError(f"cannot train {n_steps} steps on an empty buffer")
     last = {}
     for i, n in enumerate(_chunks(n_steps, chunk)):
         state, metrics = train_fn(state, arrays, n, jax.random.fold_in(key, i))
@@ -83,9 +95,39 @@ def _spec_for(task, offline: Transitions) -> DataSpec:
     env = task.make_env()
     low, high = env.action_space.low, env.action_space.high
     env.close()
+    if len(offline) == 0:  # no offline data: nothing to standardise with (see `without_statistics`)
+        return DataSpec.without_statistics(offline.obs_dim, offline.act_dim, low, high)
     spec = DataSpec.from_transitions(offline)
     return dataclasses.replace(spec, action_low=tuple(float(x) for x in low),
                                action_high=tuple(float(x) for x in high))
+
+
+def no_offline_data(task) -> Transitions:
+    """Zero transitions with the environment's observation, action and simulator-state sizes."""
+    env = task.make_env()
+    env.reset(seed=0)
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    sim_dim = len(env.sim_state())
+    env.close()
+    z = np.zeros
+    return Transitions(z((0, obs_dim), np.float32), z((0, act_dim), np.float32), z(0, np.float32),
+                       z((0, obs_dim), np.float32), z(0, bool), z(0, bool), z(0, np.int64),
+                       sim_states=z((0, sim_dim), np.float64), source=f"<{task.name}: no offline data>")
+
+
+def scratch_phase(cfg: ExperimentConfig, task, spec: DataSpec, evaluate_now: bool, progress) -> tuple:
+    """The offline phase of a method without offline data: the learner and the model at their
+    random init and, if `evaluate_now`, the evaluation of that untrained policy. Nothing is
+    trained, so nothing is cached."""
+    learner, model = get_learner(cfg.learner), get_uncertainty_model(cfg.model)
+    learner_state = learner.init(_key(cfg.seed, 0, _LEARNER_INIT), spec, cfg.learner_config)
+    model_state = model.init(_key(cfg.seed, 0, _MODEL_INIT), spec, cfg.model_config)
+    evaluation = None
+    if evaluate_now:
+        progress.phase("from scratch: evaluating the random-init policy", 1)
+        returns = evaluate(task, learner, learner_state, cfg.eval_episodes, seed=_eval_seed(cfg.seed, 0))
+        evaluation = {**_scores(task, returns), "learner_metrics": {}}
+    return learner_state, evaluation, model_state
 
 
 def offline_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataSpec, runs_root: Path,
@@ -143,7 +185,7 @@ def reach_configs(cfg: ExperimentConfig, task) -> tuple[GoalPolicyConfig, StartC
 def _artefact_key(cfg: ExperimentConfig, config) -> str:
     """A short hash of what a "reach" artefact depends on (as `ExperimentConfig.offline_key`)."""
     spec = {"task": cfg.task, "num_samples": cfg.num_samples, "dataset_seed": cfg.dataset_seed,
-            "seed": cfg.seed, "config": dataclasses.asdict(config)}
+            "seed": cfg.seed, "config": key_dict(config)}
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:10]
 
 
@@ -253,11 +295,17 @@ def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = 
 
     task = get_task(cfg.task, num_samples=cfg.num_samples, seed=cfg.dataset_seed)
     learner, model = get_learner(cfg.learner), get_uncertainty_model(cfg.model)
-    offline = task.offline_dataset()
+    method = get_method(cfg.method)
+    offline = task.offline_dataset() if method.offline_data else no_offline_data(task)
     spec = _spec_for(task, offline)
-    learner_state, offline_eval, model_state = offline_phase(cfg, task, offline, spec, runs_root, progress)
-
     checkpoint = run.latest_checkpoint() if resume else None
+    if method.offline_data:
+        learner_state, offline_eval, model_state = offline_phase(cfg, task, offline, spec, runs_root,
+                                                                 progress)
+    else:
+        learner_state, offline_eval, model_state = scratch_phase(cfg, task, spec, checkpoint is None,
+                                                                 progress)
+
     if checkpoint is not None:
         learner_state = learner.load(checkpoint / "learner.msgpack")
         model_state = model.load(checkpoint / "model.msgpack")
@@ -273,7 +321,7 @@ def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = 
         _save_uncertainty_grid(run, 0, task, model, model_state)
     progress.status(epoch=start_epoch, env_steps=env_steps,
                     score=f"{run.read_metrics()[-1]['score_mean']:.1f}")
-    if not get_method(cfg.method).collects:
+    if not method.collects:
         return run.read_metrics()
 
     goal_policy = clusters = None
@@ -304,7 +352,7 @@ def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = 
         progress.advance(1)
         t_collect = time.time() - t0
 
-        if epoch == 1:
+        if epoch == 1 and method.offline_data:
             learner_state = learner.begin_finetune(learner_state, total_learner_steps)
         # The learner's view: "recent" = everything collected so far (rows after the offline data).
         learner_view = buffer.arrays(recent_start=len(offline), recent_fraction=cfg.learner_online_fraction)

@@ -10,12 +10,24 @@
 | A+R / A+P / A+U | active   | random / policy / unc.| uncertainty      | representation |
 | active-<metric> | as active, with the ensemble's metric max / mean / min / var           |
 | restricted      | reach    | uncertainty           | uncertainty      | representation |
+| online-td3      | rho      | policy + noise        | horizon          | representation |
+| online-active   | active   | uncertainty           | uncertainty      | representation |
 
 `restricted` is the paper's "fixed initial state distribution" variant (appendix): the agent
 may only reset from rho, so each trajectory first travels with a goal-conditioned TD3+BC policy
 to a random offline state of the cluster (Louvain, over a kNN graph of the offline states)
 nearest the most uncertain candidate, then explores as `active` does. Its goal policy and
 clusters are built once in the offline phase and cached beside the offline learner.
+
+`online-td3` and `online-active` are the paper's zero-dataset ablation (Table OnlineAblation,
+appendix "Online Experiments"): no offline data, no offline phase; the learner (td3bc with
+`bc_weight` 0, i.e. TD3, without observation standardisation since there are no statistics)
+and the model start from their random init, and the buffer holds only collected data. The
+candidate initial states of `online-active` still come from the task's rho-hat, which belongs
+to the environment, not to the agent's data. The paper updates after every transition: TD3
+once, ActiveRL 5 times. Here an epoch collects X transitions and then trains
+Y = `updates_per_transition` * X steps, which approximates that loop with the same update
+ratio (the policy is only refreshed every X steps; run with protocol `online`, X = 1000).
 
 Note: the paper does not say how the ablations terminate; here all six keep the uncertainty
 threshold of the full method, so only the named component changes. Under `finetune` and
@@ -29,6 +41,8 @@ import dataclasses
 from activerl.collect.config import AgentConfig
 
 METRICS = ("max", "mean", "min", "var")
+# td3bc as TD3: no BC term; raw observations, as there are no offline statistics to standardise with.
+ONLINE_TD3 = (("bc_weight", 0.0), ("normalize_obs", False))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,6 +54,15 @@ class Method:
     termination: str = "uncertainty"
     model: str = "representation"  # the uncertainty model the agent scores with
     metric: str | None = None  # overrides the model's metric (the metric ablation)
+    # False: start from an empty buffer with the learner and the model at their random init (no
+    # offline phase; the online variant). Needs protocol-level offline_steps = model_fit_steps = 0.
+    offline_data: bool = True
+    # Y = this * X when set (the online variant's updates per collected transition); None: the
+    # protocol's Y for the learner.
+    updates_per_transition: int | None = None
+    # Defaults this preset sets in the learner's config, as (field, value) pairs; explicit learner
+    # overrides win. A learner whose config lacks one of the fields is rejected.
+    learner_defaults: tuple[tuple[str, object], ...] = ()
 
     def agent_overrides(self) -> dict:
         out = {"start": self.start, "exploration": self.exploration, "termination": self.termination}
@@ -56,6 +79,10 @@ def _build() -> dict[str, Method]:
                       model="rnd"),
         "active": Method("active", True),
         "restricted": Method("restricted", True, start="reach"),
+        "online-td3": Method("online-td3", True, start="rho", exploration="policy", termination="horizon",
+                             offline_data=False, updates_per_transition=1, learner_defaults=ONLINE_TD3),
+        "online-active": Method("online-active", True, offline_data=False, updates_per_transition=5,
+                                learner_defaults=ONLINE_TD3),
     }
     for s_code, start in (("I", "rho"), ("A", "active")):
         for p_code, exploration in (("R", "random"), ("P", "policy"), ("U", "uncertainty")):

@@ -1,6 +1,12 @@
 """Named compute protocols. `paper` is the appendix; `cpu` keeps the paper's interaction
 budget (X = 5000 per epoch and its epoch counts) and cuts compute instead (offline steps, Y,
-model refits), because the budget of interactions is what the method is about."""
+model refits), because the budget of interactions is what the method is about.
+
+`online` is for the zero-dataset methods (`online-td3`, `online-active`): no offline phase
+(0 offline steps and model fits), the paper's 300k environment steps in epochs of X = 1000, and
+fewer evaluation episodes, since it evaluates 300 times. Those methods set Y themselves from
+their updates per transition (1 and 5: Y = 1000 and 5000); its Y below is for a method that
+does not (TD3's one update per transition)."""
 
 from __future__ import annotations
 
@@ -42,6 +48,18 @@ PROTOCOLS = {
         refit_recent_fraction=0.5,
         eval_episodes=20,
         epochs={"maze2d-medium": 8, "maze2d-umaze": 8, "maze2d-large": 16, "locomotion": 10, "antmaze": 8},
+    ),
+    "online": Protocol(
+        name="online",
+        offline_steps=0,
+        steps_per_epoch=1000,
+        learner_steps_per_epoch={"td3bc": 1000},
+        model_fit_steps=0,
+        model_refit_steps=400,  # the paper is silent; the cpu protocol's 0.4 refits per step
+        refit_recent_fraction=0.5,
+        eval_episodes=5,
+        epochs={"maze2d-medium": 300, "maze2d-umaze": 300, "maze2d-large": 300, "locomotion": 300,
+                "antmaze": 300},
     ),
 }
 

@@ -4,7 +4,11 @@ Paper: Fujimoto & Gu, "A Minimalist Approach to Offline Reinforcement Learning",
 https://arxiv.org/abs/2106.06860. Reference code: https://github.com/sfujim/TD3_BC.
 
     critic: min over the 2 target critics at a' = clip(pi_targ(s') + clip(0.2 N, -0.5, 0.5))
-    actor (every 2nd step): -lambda * Q1(s, pi(s)) + (pi(s) - a)^2,  lambda = alpha / mean|Q1|
+    actor (every 2nd step): -lambda * Q1(s, pi(s)) + w (pi(s) - a)^2,  lambda = alpha / mean|Q1|
+
+`bc_weight` w is 1 in TD3+BC. With w = 0 the actor loss is -lambda * Q1, TD3's actor loss scaled
+by the positive, gradient-free lambda; Adam is invariant to such a scale (up to its epsilon), so
+this is TD3 (the paper's online variant: "alpha = 0", its alpha being the BC weight).
 
 One `update` is one critic step, plus the actor step and the soft target updates when
 `step % policy_freq == 0` (so steps 0, 2, 4, ... update the actor, as in the reference).
@@ -59,6 +63,8 @@ class TD3BCConfig:
     noise_clip: float = 0.5
     # the actor and the targets are updated every policy_freq critic steps
     policy_freq: int = 2
+    # weight of the BC term; 0 turns TD3+BC into TD3 (the paper's online variant, "alpha = 0")
+    bc_weight: float = 1.0
     # --- Fine-tuning ---
     # alpha is multiplied by this factor, smoothly, over the fine-tuning updates (the paper: 5)
     finetune_alpha_factor: float = 5.0
@@ -80,7 +86,7 @@ class TD3BCConfig:
         check_config(self, positive=("policy_freq", "batch_size", "actor_lr", "critic_lr",
                                      "finetune_alpha_factor"),
                      unit=("discount", "tau"))
-        for name in ("alpha", "policy_noise", "noise_clip", "exploration_noise"):
+        for name in ("alpha", "bc_weight", "policy_noise", "noise_clip", "exploration_noise"):
             if getattr(self, name) < 0:
                 raise ValueError(f"Expect `TD3BCConfig.{name}` >= 0, actually: {getattr(self, name)}")
 
@@ -163,7 +169,7 @@ def actor_loss(params, state: TD3BCState, batch: Batch) -> tuple[jax.Array, dict
     alpha = bc_alpha(cfg, finetune_progress(state))
     lmbda = jax.lax.stop_gradient(alpha / jnp.abs(q).mean())
     bc_mse = ((pi - batch.actions) ** 2).mean()
-    loss = -lmbda * q.mean() + bc_mse
+    loss = -lmbda * q.mean() + cfg.bc_weight * bc_mse
     return loss, {"actor/loss": loss, "actor/bc_mse": bc_mse, "actor/lambda": lmbda, "actor/alpha": alpha}
 
 

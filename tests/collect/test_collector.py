@@ -169,6 +169,18 @@ def test_ask_tell_refit_moves_observed_transitions_into_the_buffer():
     assert agent.buffer.recent_start == before
 
 
+def test_an_agent_without_data_knows_nothing_and_fits_nothing():
+    task = LineTask(horizon=30)
+    empty = task.offline_dataset().select(np.zeros(41, bool))
+    agent = ActiveAgent(AgentConfig(max_trajectory_steps=None), line_learner(), LEARNER_STATE, line_model(),
+                        MODEL_STATE, ReplayBuffer.from_transitions(empty, extra_capacity=100), seed=0)
+    assert agent.fit_threshold() == float("-inf")
+    # the fake model's `fit` raises: with nothing observed, refit must not sample the empty buffer
+    assert agent.refit(model_steps=5, learner_steps=5) == {"new_transitions": 0, "threshold": float("-inf")}
+    t, records = Collector(task, task.make_env(), agent).collect(100, first_episode_id=0)
+    assert len(t) == 100 and {r.stop_reason for r in records} <= {"horizon", "budget"}
+
+
 @pytest.mark.parametrize("bad", [dict(epsilon=1.5), dict(epsilon=-0.1), dict(start="nowhere"),
                                  dict(exploration="psychic"), dict(min_trajectory_steps=0),
                                  dict(max_trajectory_steps=3, min_trajectory_steps=5)])

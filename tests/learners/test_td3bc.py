@@ -1,3 +1,5 @@
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -66,3 +68,61 @@ def test_mean_metrics_averages_the_delayed_actor_over_its_own_steps():
     assert summary["actor/updated"] == pytest.approx(0.5)
     assert summary["critic/loss"] == pytest.approx(float(np.mean(metrics["critic/loss"])))
     assert np.isnan(mean_metrics({"actor/loss": np.zeros(3), "actor/updated": np.zeros(3)})["actor/loss"])
+
+
+def _actor_batch():
+    from activerl.datasets.replay_buffer import sample_batch
+
+    spec, buffer = make_problem(make_dataset())
+    state = td3bc.init(jax.random.PRNGKey(0), spec, tiny_config("td3bc"))
+    state, _ = td3bc.train(state, buffer, 4, jax.random.PRNGKey(1))  # critics that are not at init
+    return state, sample_batch(buffer, jax.random.PRNGKey(2), 32)
+
+
+def _td3bc_actor_loss_before_bc_weight(params, state, batch):
+    """The actor loss as it was before `bc_weight` existed (pinned here for bit-identity)."""
+    pi = td3bc._actor(state.config, state.spec).apply(params, batch.observations).mean
+    q = td3bc._critic(state.config).apply(state.critic, batch.observations, pi)[0]
+    lmbda = jax.lax.stop_gradient(td3bc.bc_alpha(state.config, td3bc.finetune_progress(state))
+                                  / jnp.abs(q).mean())
+    return -lmbda * q.mean() + ((pi - batch.actions) ** 2).mean()
+
+
+def _pure_q_actor_loss(params, state, batch):
+    pi = td3bc._actor(state.config, state.spec).apply(params, batch.observations).mean
+    q = td3bc._critic(state.config).apply(state.critic, batch.observations, pi)[0]
+    return -jax.lax.stop_gradient(td3bc.bc_alpha(state.config, 0.0) / jnp.abs(q).mean()) * q.mean()
+
+
+def _loss_and_grads(fn, state, batch):
+    return jax.value_and_grad(fn, has_aux=fn is td3bc.actor_loss)(state.actor, state, batch)
+
+
+def test_bc_weight_one_is_bit_identical_to_td3bc():
+    state, batch = _actor_batch()
+    assert state.config.bc_weight == 1.0  # the default
+    (loss, _), grads = _loss_and_grads(td3bc.actor_loss, state, batch)
+    ref_loss, ref_grads = _loss_and_grads(_td3bc_actor_loss_before_bc_weight, state, batch)
+    assert np.array_equal(loss, ref_loss)
+    for a, b in zip(jax.tree_util.tree_leaves(grads), jax.tree_util.tree_leaves(ref_grads), strict=True):
+        assert np.array_equal(a, b)
+
+
+def test_bc_weight_zero_leaves_only_the_q_term():
+    state, batch = _actor_batch()
+    state = state.replace(config=dataclasses.replace(state.config, bc_weight=0.0))
+    (loss, info), grads = _loss_and_grads(td3bc.actor_loss, state, batch)
+    ref_loss, ref_grads = _loss_and_grads(_pure_q_actor_loss, state, batch)
+    assert float(info["actor/bc_mse"]) > 0 and np.array_equal(loss, ref_loss)
+    for a, b in zip(jax.tree_util.tree_leaves(grads), jax.tree_util.tree_leaves(ref_grads), strict=True):
+        assert np.array_equal(a, b)
+    # TD3: the dataset's actions no longer pull the actor
+    other = batch.replace(actions=-batch.actions)
+    _, other_grads = _loss_and_grads(td3bc.actor_loss, state, other)
+    for a, b in zip(jax.tree_util.tree_leaves(grads), jax.tree_util.tree_leaves(other_grads), strict=True):
+        assert np.array_equal(a, b)
+
+
+def test_negative_bc_weight_is_rejected():
+    with pytest.raises(ValueError, match="bc_weight"):
+        TD3BCConfig(bc_weight=-0.5)
