@@ -25,7 +25,8 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
           "(100 = expert, 0 = random), mean ± std over seeds. *final* = last epoch, *last-2 mean* = "
           "mean of the last two epochs, *best* = best epoch (optimistic: chosen on the evaluation). "
           "*% fewer* = how many fewer online steps the method needs to first reach finetune's best "
-          "seed-mean score (the paper's last column; '-' = never, or undefined).", ""]
+          "seed-mean score (online-td3's for the online-* methods; the paper's last column; '-' = never, "
+          "or undefined). *epoch 0* = the offline policy (a random one for online-*).", ""]
     for key, scale, ylabel in SCALES:
         have = {t: {lb: rs for lb, rs in by.items() if all(m.get(key) is not None for m in rs[0].metrics)}
                 for t, by in grouped.items()}

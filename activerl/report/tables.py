@@ -15,6 +15,7 @@ from activerl.report.stats import (
 )
 
 BASELINE = "finetune"
+ONLINE_BASELINE = "online-td3"  # the zero-dataset methods compare with online TD3, as in the paper
 
 
 def _ms(x: np.ndarray) -> str:
@@ -25,8 +26,9 @@ def _ms(x: np.ndarray) -> str:
 def task_table(task: str, by_label: dict, key: str = "score_mean", with_paper: bool = True) -> str:
     """One row per method: offline (epoch 0), final, last-2 mean, best (each mean ± std over
     seeds), seeds, env steps, % fewer interactions than finetune, and the paper's number."""
-    header = ["method", "seeds", "env steps", "offline", "final", "last-2 mean", "best",
-              f"% fewer than {BASELINE}"]  # a variant's baseline is finetune of the same variant
+    # A variant's baseline is finetune of the same variant; online-* methods' is online-td3.
+    header = ["method", "seeds", "env steps", "epoch 0", "final", "last-2 mean", "best",
+              f"% fewer than {BASELINE}"]
     if with_paper:
         header.append("paper (D4RL scale)")
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
@@ -58,7 +60,8 @@ def iqm_table(grouped: dict, key: str = "score_mean", which: str = "final") -> s
 
 
 _ORDER = ["bc-offline", "offline", "finetune", "rnd", "active", "I+R", "I+P", "I+U", "A+R", "A+P", "A+U",
-          "active-var", "active-mean", "active-min", "active-max"]
+          "active-var", "active-mean", "active-min", "active-max", "restricted",
+          "online-td3", "online-active"]
 
 
 def _split_variant(label: str) -> tuple[str, str]:
@@ -68,11 +71,13 @@ def _split_variant(label: str) -> tuple[str, str]:
 
 
 def _baseline_for(label: str, curves: dict) -> str | None:
-    """finetune of the same variant where there is one, else the preset finetune."""
-    _, variant = _split_variant(label)
-    if variant and f"{BASELINE}+{variant}" in curves:
-        return f"{BASELINE}+{variant}"
-    return BASELINE if BASELINE in curves else None
+    """finetune (online-td3 for the zero-dataset methods) of the same variant where there is
+    one, else the preset's."""
+    base, variant = _split_variant(label)
+    baseline = ONLINE_BASELINE if base.startswith("online-") else BASELINE
+    if variant and f"{baseline}+{variant}" in curves:
+        return f"{baseline}+{variant}"
+    return baseline if baseline in curves else None
 
 
 def _method_order(label: str):

@@ -98,6 +98,18 @@ def test_a_variant_is_its_own_row_and_compares_with_finetune_of_the_same_variant
     assert rows["A+U"][7] == "-"  # never reaches the preset finetune's 50
 
 
+def test_online_methods_compare_with_online_td3(tmp_path):
+    task = "maze2d-medium-easy"
+    write_run(tmp_path, task, "finetune", 0, [0, 90, 90])
+    write_run(tmp_path, task, "online-td3", 0, [0, 5, 10, 20])
+    write_run(tmp_path, task, "online-active", 0, [0, 25, 30, 30])
+    by_label = group_runs(find_runs(tmp_path))[task]
+    rows = {line.split("|")[1].strip(): [x.strip() for x in line.strip("|").split("|")]
+            for line in task_table(task, by_label, with_paper=False).splitlines()[2:]}
+    assert rows["online-active"][7] == "66.7"  # online-td3's best 20 at 15k; online-active at 5k
+    assert rows["online-td3"][7] == "-"
+
+
 def test_inconsistent_env_steps_are_an_error(tmp_path):
     write_run(tmp_path, "t", "active", 0, [0, 1, 2], steps_per_epoch=5000)
     write_run(tmp_path, "t", "active", 1, [0, 1, 2], steps_per_epoch=4000)
