@@ -5,6 +5,8 @@
     python benchmarks/maze2d_table.py --part ablations --seeds 0 1 2 --time-budget-min 60
     python benchmarks/maze2d_table.py --part metrics --seeds 0 1 2
     python benchmarks/maze2d_table.py --part variants --seeds 0 --tasks maze2d-medium-easy
+    python benchmarks/maze2d_table.py --part restricted --seeds 0 1 2
+    python benchmarks/maze2d_table.py --part online --seeds 0 1 2   # protocol `online`, hours
     activerl report benchmarks/runs/maze2d
 
 Each run lives in benchmarks/runs/maze2d/<task>/<learner>-<method>/seed<k>; finished runs are
@@ -27,6 +29,8 @@ from activerl.experiment.sweep import add_sweep_arguments, run_sweep  # noqa: E4
 
 MAIN_TASKS = ("maze2d-medium-easy", "maze2d-large-easy", "maze2d-large-hard")
 ABLATION_TASKS = ("maze2d-large-easy", "maze2d-large-hard")
+ONLINE_TASKS = ("maze2d-umaze", "maze2d-medium", "maze2d-large")  # the paper's zero-dataset table
+TASK_ORDER = (*MAIN_TASKS, *ONLINE_TASKS)
 # Departures from the presets, to find the strongest finetune the interaction budget allows (and
 # to check the active method under the same change): name -> top-level config overrides.
 VARIANTS = {
@@ -41,7 +45,15 @@ PARTS = {
     "ablations": [(t, "td3bc", m, "") for t in ABLATION_TASKS for m in ("I+R", "I+P", "I+U", "A+R", "A+P")],
     "metrics": [(t, "td3bc", f"active-{m}", "") for t in MAIN_TASKS for m in ("var", "mean", "min")],
     "variants": [(t, "td3bc", m, v) for t in MAIN_TASKS for v in VARIANTS for m in ("finetune", "active")],
+    # the appendix's fixed-initial-state variant, beside `main`'s finetune and active
+    "restricted": [(t, "td3bc", "restricted", "") for t in MAIN_TASKS],
+    # the zero-dataset ablation; always under protocol `online`
+    "online": [(t, "td3bc", m, "") for t in ONLINE_TASKS for m in ("online-td3", "online-active")],
 }
+
+
+def protocol_for(method: str, requested: str) -> str:
+    return "online" if method.startswith("online-") else requested
 
 
 def main() -> int:
@@ -57,9 +69,9 @@ def main() -> int:
             if (args.tasks is None or t in args.tasks) and (args.methods is None or m in args.methods)
             and (args.variants is None or v in args.variants)]
     # Task-major, then seed: a seed's shared offline phase is trained once, early.
-    jobs.sort(key=lambda j: (MAIN_TASKS.index(j[0]), j[4]))
-    configs = [make_config(t, m, learner, seed, args.protocol, variant=v, **VARIANTS.get(v, {}))
-               for t, learner, m, v, seed in jobs]
+    jobs.sort(key=lambda j: (TASK_ORDER.index(j[0]), j[4]))
+    configs = [make_config(t, m, learner, seed, protocol_for(m, args.protocol), variant=v,
+                           **VARIANTS.get(v, {})) for t, learner, m, v, seed in jobs]
     run_sweep(configs, args.runs_dir, args.time_budget_min, args.dry_run, args.progress,
               log=lambda s: print(s, flush=True))
     return 0
