@@ -32,10 +32,12 @@ ABLATION_TASKS = ("maze2d-large-easy", "maze2d-large-hard")
 ONLINE_TASKS = ("maze2d-umaze", "maze2d-medium", "maze2d-large")  # the paper's zero-dataset table
 TASK_ORDER = (*MAIN_TASKS, *ONLINE_TASKS)
 # Departures from the presets, to find the strongest finetune the interaction budget allows (and
-# to check the active method under the same change): name -> top-level config overrides.
+# to check the active method under the same change): name -> `make_config` keyword overrides.
 VARIANTS = {
     "online0.5": {"learner_online_fraction": 0.5},  # half of each learner batch from collected data
     "y25k": {"learner_steps_per_epoch": 25_000},  # the paper's Y instead of the cpu protocol's 5000
+    # ... and TD3+BC's alpha kept at 2.5 while fine-tuning (no 5x decay of the BC weight)
+    "y25k-alpha1": {"learner_steps_per_epoch": 25_000, "learner_overrides": {"finetune_alpha_factor": 1.0}},
 }
 PARTS = {
     # (task, learner, method, variant)

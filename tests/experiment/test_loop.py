@@ -139,3 +139,12 @@ def test_sweep_skips_finished_runs_and_respects_its_time_budget(straight, tmp_pa
     assert run_sweep([cfg], root, dry_run=True, log=lines.append) == 0 and lines[-1].startswith("done")
     assert run_sweep([cfg], tmp_path, time_budget_min=-1, log=lines.append) == 0
     assert "time budget" in lines[-1] and not any(tmp_path.iterdir())
+
+
+def test_finetune_only_learner_fields_share_the_offline_phase():
+    base = make_config("maze2d-medium-easy", "finetune")
+    no_decay = make_config("maze2d-medium-easy", "finetune", learner_overrides={"finetune_alpha_factor": 1.0})
+    other_alpha = make_config("maze2d-medium-easy", "finetune", learner_overrides={"alpha": 3.0})
+    assert no_decay.offline_key("learner") == base.offline_key("learner")
+    assert other_alpha.offline_key("learner") != base.offline_key("learner")
+    assert base.offline_key("learner") == "f526bc6272"  # the key the committed runs were cached under
