@@ -36,7 +36,8 @@ TASK_ORDER = (*MAIN_TASKS, *ONLINE_TASKS)
 VARIANTS = {
     "online0.5": {"learner_online_fraction": 0.5},  # half of each learner batch from collected data
     "y25k": {"learner_steps_per_epoch": 25_000},  # the paper's Y instead of the cpu protocol's 5000
-    # ... and TD3+BC's alpha kept at 2.5 while fine-tuning (no 5x decay of the BC weight)
+    # ... and TD3+BC's alpha kept at 2.5 while fine-tuning (no 5x decay of the BC weight); its
+    # offline phase is its own (the cached offline state carries the learner config)
     "y25k-alpha1": {"learner_steps_per_epoch": 25_000, "learner_overrides": {"finetune_alpha_factor": 1.0}},
 }
 PARTS = {

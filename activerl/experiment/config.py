@@ -24,22 +24,18 @@ VARIANT_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._=-]*")
 # (class name, field). `key_dict` leaves such a field out while it holds its default, so every
 # config that existed before the field keeps its cache key (its offline phase is still found).
 FIELDS_ADDED_LATER = frozenset({("TD3BCConfig", "bc_weight")})
-# Fields that only act once fine-tuning begins: hashed at their default whatever their value, so
-# runs that differ only in them share one offline phase (which they cannot change).
-FINETUNE_ONLY_FIELDS = frozenset({("TD3BCConfig", "finetune_alpha_factor")})
 
 
 def key_dict(value):
     """`dataclasses.asdict(value)` for cache keys: recursive, minus `FIELDS_ADDED_LATER` at their
-    default, with `FINETUNE_ONLY_FIELDS` at their default."""
+    default. (Every other field counts, fine-tuning-only ones included: the cached offline state
+    carries its config, so a run sharing it would fine-tune with the cached config's values.)"""
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         out = {}
         for f in dataclasses.fields(value):
             v = getattr(value, f.name)
             if (type(value).__name__, f.name) in FIELDS_ADDED_LATER and v == f.default:
                 continue
-            if (type(value).__name__, f.name) in FINETUNE_ONLY_FIELDS:
-                v = f.default
             out[f.name] = key_dict(v)
         return out
     if isinstance(value, (list, tuple)):

@@ -141,10 +141,12 @@ def test_sweep_skips_finished_runs_and_respects_its_time_budget(straight, tmp_pa
     assert "time budget" in lines[-1] and not any(tmp_path.iterdir())
 
 
-def test_finetune_only_learner_fields_share_the_offline_phase():
+def test_every_learner_field_keys_the_offline_phase():
+    # The cached offline state carries its config: a run with another fine-tuning setting must not
+    # share it, or it would fine-tune with the cached setting.
     base = make_config("maze2d-medium-easy", "finetune")
     no_decay = make_config("maze2d-medium-easy", "finetune", learner_overrides={"finetune_alpha_factor": 1.0})
     other_alpha = make_config("maze2d-medium-easy", "finetune", learner_overrides={"alpha": 3.0})
-    assert no_decay.offline_key("learner") == base.offline_key("learner")
+    assert no_decay.offline_key("learner") != base.offline_key("learner")
     assert other_alpha.offline_key("learner") != base.offline_key("learner")
     assert base.offline_key("learner") == "f526bc6272"  # the key the committed runs were cached under
