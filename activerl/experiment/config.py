@@ -153,14 +153,19 @@ class ExperimentConfig:
 
     def offline_key(self, part: str) -> str:
         """A short hash of what the offline learner ("learner") or model ("model") depends on."""
-        common = {"task": self.task, "num_samples": self.num_samples, "dataset_seed": self.dataset_seed,
-                  "seed": self.seed}
         if part == "learner":
-            spec = {**common, "learner": self.learner, "config": key_dict(self.learner_config),
-                    "steps": self.offline_steps, "eval_episodes": self.eval_episodes}
-        else:
-            spec = {**common, "model": self.model, "config": key_dict(self.model_config),
-                    "steps": self.model_fit_steps}
+            return self._cache_key(learner=self.learner, config=key_dict(self.learner_config),
+                                   steps=self.offline_steps, eval_episodes=self.eval_episodes)
+        return self._cache_key(model=self.model, config=key_dict(self.model_config),
+                               steps=self.model_fit_steps)
+
+    def artefact_key(self, config) -> str:
+        """A short hash of what another offline artefact (built from `config`) depends on."""
+        return self._cache_key(config=key_dict(config))
+
+    def _cache_key(self, **fields) -> str:
+        spec = {"task": self.task, "num_samples": self.num_samples, "dataset_seed": self.dataset_seed,
+                "seed": self.seed, **fields}
         return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:10]
 
 

@@ -29,8 +29,6 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import hashlib
-import json
 import time
 from pathlib import Path
 
@@ -43,7 +41,7 @@ from activerl.collect.goal_policy import GoalPolicy, GoalPolicyConfig, train_goa
 from activerl.collect.start_clusters import StartClusterConfig, StartClusters, cluster_states
 from activerl.datasets.replay_buffer import BufferArrays, ReplayBuffer
 from activerl.datasets.transitions import DataSpec, Transitions
-from activerl.experiment.config import ExperimentConfig, key_dict
+from activerl.experiment.config import ExperimentConfig
 from activerl.experiment.evaluation import evaluate
 from activerl.experiment.methods import get_method
 from activerl.experiment.progress import NullProgress
@@ -182,19 +180,12 @@ def reach_configs(cfg: ExperimentConfig, task) -> tuple[GoalPolicyConfig, StartC
     return goal, StartClusterConfig()
 
 
-def _artefact_key(cfg: ExperimentConfig, config) -> str:
-    """A short hash of what a "reach" artefact depends on (as `ExperimentConfig.offline_key`)."""
-    spec = {"task": cfg.task, "num_samples": cfg.num_samples, "dataset_seed": cfg.dataset_seed,
-            "seed": cfg.seed, "config": key_dict(config)}
-    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:10]
-
-
 def reach_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataSpec, runs_root: Path,
                 progress) -> tuple[GoalPolicy, StartClusters]:
     """The goal policy and the start clusters of the "reach" start rule, from the shared cache or
     built now and cached (under _offline/, beside the offline learner)."""
     goal_cfg, cluster_cfg = reach_configs(cfg, task)
-    gdir = offline_path(runs_root, cfg.task, "goal", "td3bc", _artefact_key(cfg, goal_cfg))
+    gdir = offline_path(runs_root, cfg.task, "goal", "td3bc", cfg.artefact_key(goal_cfg))
     if GoalPolicy.is_saved(gdir):
         goal_policy = GoalPolicy.load(gdir)
     else:
@@ -212,7 +203,7 @@ def reach_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataSpe
                                                    "wall_train_s": time.time() - t0})
         goal_policy.save(gdir)  # its info file, written last, marks the cache entry complete
 
-    cdir = offline_path(runs_root, cfg.task, "clusters", "louvain", _artefact_key(cfg, cluster_cfg))
+    cdir = offline_path(runs_root, cfg.task, "clusters", "louvain", cfg.artefact_key(cluster_cfg))
     if (cdir / "clusters.npz").is_file():
         clusters = StartClusters.load(cdir / "clusters.npz")
     else:

@@ -110,13 +110,13 @@ def test_configs_that_make_no_sense_are_rejected(method, kw, match):
 
 def test_offline_keys_of_existing_configs_are_unchanged():
     """Keys computed before `TD3BCConfig.bc_weight` existed: cached offline phases stay found."""
-    from activerl.experiment.loop import _artefact_key, reach_configs
+    from activerl.experiment.loop import reach_configs
     from activerl.tasks import get_task
 
     cfg = make_config("maze2d-medium-easy", "active", "td3bc", seed=0, protocol="cpu")
     assert (cfg.offline_key("learner"), cfg.offline_key("model")) == ("f526bc6272", "0caf5259df")
     goal, clusters = reach_configs(cfg, get_task(cfg.task))
-    assert (_artefact_key(cfg, goal), _artefact_key(cfg, clusters)) == ("746d1bd406", "8414ec069e")
+    assert (cfg.artefact_key(goal), cfg.artefact_key(clusters)) == ("746d1bd406", "8414ec069e")
     # a config.json written before the field existed loads with the default and the same key
     old = cfg.to_dict()
     del old["learner_config"]["params"]["bc_weight"]
