@@ -41,15 +41,13 @@ from activerl.datasets.transitions import DataSpec
 from activerl.learners import checkpoint
 from activerl.learners.acting import make_acting
 from activerl.learners.networks import (
-    CriticEnsemble,
     PolicyOutput,
-    TanhGaussianActor,
     prepare_batch,
     soft_update,
     standardise,
 )
 from activerl.learners.protocol import LearnerDef, register
-from activerl.learners.sac import actor_loss, temperature_loss
+from activerl.learners.sac import actor_loss, actor_network, critic_network, temperature_loss
 from activerl.learners.training import adam_step, check_config, make_train, unchanged_by_finetune
 
 
@@ -109,21 +107,13 @@ class CQLState(flax.struct.PyTreeNode):
     spec: DataSpec = flax.struct.field(pytree_node=False)
 
 
-def _actor(config: CQLConfig, spec: DataSpec) -> TanhGaussianActor:
-    return TanhGaussianActor(config.hidden_dims, spec.act_dim, config.log_std_min, config.log_std_max)
-
-
-def _critic(config: CQLConfig) -> CriticEnsemble:
-    return CriticEnsemble(config.hidden_dims, n=2)
-
-
 @functools.partial(jax.jit, static_argnames=("spec", "config"))
 def init(key: jax.Array, spec: DataSpec, config: CQLConfig = CQLConfig()) -> CQLState:
     """A fresh state. Seeds: `jax.vmap(functools.partial(init, spec=spec, config=cfg))(keys)`."""
     actor_key, critic_key = jax.random.split(key)
     obs, act = jnp.zeros((1, spec.obs_dim)), jnp.zeros((1, spec.act_dim))
-    actor = _actor(config, spec).init(actor_key, obs)
-    critic = _critic(config).init(critic_key, obs, act)
+    actor = actor_network(config, spec).init(actor_key, obs)
+    critic = critic_network(config).init(critic_key, obs, act)
     zero = jnp.zeros(())
     return CQLState(
         actor=actor, critic=critic, target_critic=critic, log_alpha=zero, log_alpha_prime=zero,
@@ -146,13 +136,13 @@ def critic_loss(params, state: CQLState, batch: Batch, key: jax.Array) -> tuple[
     cfg, spec = state.config, state.spec
     n, (b, a_dim) = cfg.cql_n_actions, batch.actions.shape
     target_key, rand_key, curr_key, next_key = jax.random.split(key, 4)
-    actor = _actor(cfg, spec)
+    actor = actor_network(cfg, spec)
     pi_s = actor.apply(state.actor, batch.observations)
     pi_next = actor.apply(state.actor, batch.next_observations)
 
     # --- Bellman target ---
     next_actions, _ = pi_next.sample_and_log_prob(target_key)
-    next_q = _critic(cfg).apply(state.target_critic, batch.next_observations, next_actions).min(0)
+    next_q = critic_network(cfg).apply(state.target_critic, batch.next_observations, next_actions).min(0)
     target = jax.lax.stop_gradient(batch.rewards + cfg.discount * (1.0 - batch.terminals) * next_q)
 
     # --- CQL proposals: uniform, pi(.|s), pi(.|s'), each with its log-density ---
@@ -166,7 +156,7 @@ def critic_loss(params, state: CQLState, batch: Batch, key: jax.Array) -> tuple[
     # One critic call for the data actions and all proposals: [E, 1 + 3M, B].
     actions = jnp.concatenate([batch.actions[None], proposals])
     obs = jnp.broadcast_to(batch.observations, (actions.shape[0], b, spec.obs_dim))
-    q_all = _critic(cfg).apply(params, obs, actions)
+    q_all = critic_network(cfg).apply(params, obs, actions)
     q_data, q_prop = q_all[:, 0], q_all[:, 1:]  # [E, B], [E, 3M, B]
     bellman = ((q_data - target) ** 2).mean(1)  # [E]
     lse = cfg.cql_temperature * jax.nn.logsumexp((q_prop - logp) / cfg.cql_temperature, axis=1)
@@ -213,7 +203,7 @@ def update(state: CQLState, batch: Batch, key: jax.Array) -> tuple[CQLState, dic
 
 
 def policy(state: CQLState, obs: jax.Array) -> PolicyOutput:
-    return _actor(state.config, state.spec).apply(
+    return actor_network(state.config, state.spec).apply(
         state.actor, standardise(state.spec, obs, state.config.normalize_obs))
 
 

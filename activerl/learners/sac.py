@@ -90,11 +90,13 @@ class SACState(flax.struct.PyTreeNode):
     spec: DataSpec = flax.struct.field(pytree_node=False)
 
 
-def _actor(config: SACConfig, spec: DataSpec) -> TanhGaussianActor:
+def actor_network(config, spec: DataSpec) -> TanhGaussianActor:
+    """SAC's actor for any config with `hidden_dims`, `log_std_min` and `log_std_max` (CQL's too)."""
     return TanhGaussianActor(config.hidden_dims, spec.act_dim, config.log_std_min, config.log_std_max)
 
 
-def _critic(config: SACConfig) -> CriticEnsemble:
+def critic_network(config) -> CriticEnsemble:
+    """SAC's twin critics for any config with `hidden_dims` (CQL's too)."""
     return CriticEnsemble(config.hidden_dims, n=2)
 
 
@@ -107,8 +109,8 @@ def init(key: jax.Array, spec: DataSpec, config: SACConfig = SACConfig()) -> SAC
     """A fresh state. Seeds: `jax.vmap(functools.partial(init, spec=spec, config=cfg))(keys)`."""
     actor_key, critic_key = jax.random.split(key)
     obs, act = jnp.zeros((1, spec.obs_dim)), jnp.zeros((1, spec.act_dim))
-    actor = _actor(config, spec).init(actor_key, obs)
-    critic = _critic(config).init(critic_key, obs, act)
+    actor = actor_network(config, spec).init(actor_key, obs)
+    critic = critic_network(config).init(critic_key, obs, act)
     log_alpha = jnp.log(jnp.asarray(config.initial_alpha, jnp.float32))
     return SACState(
         actor=actor, critic=critic, target_critic=critic, log_alpha=log_alpha,
@@ -121,20 +123,22 @@ def init(key: jax.Array, spec: DataSpec, config: SACConfig = SACConfig()) -> SAC
 
 def critic_loss(params, state: SACState, batch: Batch, key: jax.Array) -> tuple[jax.Array, dict]:
     cfg = state.config
-    next_pi = _actor(cfg, state.spec).apply(state.actor, batch.next_observations)
+    next_pi = actor_network(cfg, state.spec).apply(state.actor, batch.next_observations)
     next_actions, next_log_prob = next_pi.sample_and_log_prob(key)
-    next_q = _critic(cfg).apply(state.target_critic, batch.next_observations, next_actions).min(0)  # [B]
+    next_q = critic_network(cfg).apply(state.target_critic, batch.next_observations, next_actions)
+    next_q = next_q.min(0)  # [B]
     soft_next = next_q - jnp.exp(state.log_alpha) * next_log_prob
     target = jax.lax.stop_gradient(batch.rewards + cfg.discount * (1.0 - batch.terminals) * soft_next)
-    q = _critic(cfg).apply(params, batch.observations, batch.actions)  # [2, B]
+    q = critic_network(cfg).apply(params, batch.observations, batch.actions)  # [2, B]
     loss = ((q - target) ** 2).mean(1).sum()
     return loss, {"critic/loss": loss, "critic/q": q.mean(), "critic/target": target.mean()}
 
 
 def actor_loss(params, state: SACState, batch: Batch, key: jax.Array) -> tuple[jax.Array, dict]:
     cfg = state.config
-    actions, log_prob = _actor(cfg, state.spec).apply(params, batch.observations).sample_and_log_prob(key)
-    q = _critic(cfg).apply(state.critic, batch.observations, actions).min(0)  # [B]
+    pi = actor_network(cfg, state.spec).apply(params, batch.observations)
+    actions, log_prob = pi.sample_and_log_prob(key)
+    q = critic_network(cfg).apply(state.critic, batch.observations, actions).min(0)  # [B]
     alpha = jnp.exp(state.log_alpha)
     loss = (alpha * log_prob - q).mean()
     return loss, {"actor/loss": loss, "actor/entropy": -log_prob.mean(), "actor/alpha": alpha}
@@ -176,7 +180,7 @@ def update(state: SACState, batch: Batch, key: jax.Array) -> tuple[SACState, dic
 
 def policy(state: SACState, obs: jax.Array) -> PolicyOutput:
     """The tanh-Gaussian policy in unit action space, for raw observations."""
-    return _actor(state.config, state.spec).apply(
+    return actor_network(state.config, state.spec).apply(
         state.actor, standardise(state.spec, obs, state.config.normalize_obs))
 
 

@@ -20,12 +20,19 @@ class RunRecord:
     metrics: tuple[dict, ...]  # one per epoch, epoch 0 = the offline policy
 
     @property
+    def name(self) -> str:
+        """The method, with the learner unless it is TD3+BC (`finetune`, `iql-active`)."""
+        return self.method if self.learner == "td3bc" else f"{self.learner}-{self.method}"
+
+    @property
+    def variant(self) -> str:
+        """The protocol variant the run was made under, '' for the presets."""
+        return self.config.get("variant") or ""
+
+    @property
     def label(self) -> str:
-        """How the run is named in tables: the method, with the learner unless it is TD3+BC,
-        and the variant if any (`finetune+online0.5`)."""
-        name = self.method if self.learner == "td3bc" else f"{self.learner}-{self.method}"
-        variant = self.config.get("variant") or ""
-        return f"{name}+{variant}" if variant else name
+        """How the run is named in tables: its name and variant (`finetune+online0.5`)."""
+        return f"{self.name}+{self.variant}" if self.variant else self.name
 
 
 def find_runs(root: str | Path) -> list[RunRecord]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from activerl.report.paper_numbers import paper_value
+from activerl.report.runs import RunRecord
 from activerl.report.stats import (
     best_score,
     curve_from_runs,
@@ -33,15 +34,16 @@ def task_table(task: str, by_label: dict, key: str = "score_mean", with_paper: b
         header.append("paper (D4RL scale)")
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     curves = {label: curve_from_runs(runs, key) for label, runs in by_label.items()}
-    for label in sorted(curves, key=_method_order):
+    for label in sorted(curves, key=lambda label: _method_order(by_label[label][0])):
         c = curves[label]
-        base_label = _baseline_for(label, curves)
+        base_label = _baseline_for(by_label[label][0], curves)
         fewer = None if base_label in (None, label) else fewer_interactions(c, curves[base_label])
         row = [label, str(c.scores.shape[0]), str(int(c.env_steps[-1])), _ms(c.scores[:, 0]),
                _ms(final_score(c)), _ms(last_two_score(c)), _ms(best_score(c)),
                "-" if fewer is None else f"{fewer:.1f}"]
         if with_paper:
-            p = None if _split_variant(label)[1] else paper_value(task, label)  # a variant is not the paper's
+            # a variant is not the paper's recipe, so it gets no paper number
+            p = None if by_label[label][0].variant else paper_value(task, label)
             row.append("" if p is None else f"{p:.1f}")
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
@@ -52,7 +54,8 @@ def iqm_table(grouped: dict, key: str = "score_mean", which: str = "final") -> s
     pick = {"final": final_score, "last-2": last_two_score, "best": best_score}[which]
     labels = set.intersection(*(set(by_label) for by_label in grouped.values())) if grouped else set()
     lines = [f"| method | IQM of {which} score | 95% CI | tasks |", "|---|---|---|---|"]
-    for label in sorted(labels, key=_method_order):
+    first_runs = {label: next(g[label][0] for g in grouped.values()) for label in labels}
+    for label in sorted(labels, key=lambda label: _method_order(first_runs[label])):
         per_task = [pick(curve_from_runs(grouped[t][label], key)) for t in sorted(grouped)]
         m, lo, hi = iqm_with_ci(per_task)
         lines.append(f"| {label} | {m:.1f} | [{lo:.1f}, {hi:.1f}] | {len(per_task)} |")
@@ -64,22 +67,14 @@ _ORDER = ["bc-offline", "offline", "finetune", "rnd", "active", "I+R", "I+P", "I
           "online-td3", "online-active"]
 
 
-def _split_variant(label: str) -> tuple[str, str]:
-    """"finetune+online0.5" -> ("finetune", "online0.5"); ablation names like "A+U" have no variant."""
-    base, sep, variant = label.rpartition("+")
-    return (label, "") if not sep or base in ("I", "A") else (base, variant)
-
-
-def _baseline_for(label: str, curves: dict) -> str | None:
-    """finetune (online-td3 for the zero-dataset methods) of the same variant where there is
-    one, else the preset's."""
-    base, variant = _split_variant(label)
-    baseline = ONLINE_BASELINE if base.startswith("online-") else BASELINE
-    if variant and f"{baseline}+{variant}" in curves:
-        return f"{baseline}+{variant}"
+def _baseline_for(run: RunRecord, curves: dict) -> str | None:
+    """The label of `run`'s baseline: finetune (online-td3 for the zero-dataset methods) of
+    the same variant where there is one, else the preset's."""
+    baseline = ONLINE_BASELINE if run.name.startswith("online-") else BASELINE
+    if run.variant and f"{baseline}+{run.variant}" in curves:
+        return f"{baseline}+{run.variant}"
     return baseline if baseline in curves else None
 
 
-def _method_order(label: str):
-    base, variant = _split_variant(label)
-    return (_ORDER.index(base) if base in _ORDER else len(_ORDER), base, variant)
+def _method_order(run: RunRecord):
+    return (_ORDER.index(run.name) if run.name in _ORDER else len(_ORDER), run.name, run.variant)
