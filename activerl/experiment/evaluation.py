@@ -1,8 +1,16 @@
 """Policy evaluation on the original MDP: episodes from rho, stepped in lockstep so the policy
-is called once per time step on the whole batch of observations."""
+is called once per time step on the whole batch of observations.
+
+Where the env reports `info["success"]` (maze2d: inside the goal radius), each episode also
+records whether it ever reached the goal and whether it ended there: a maze2d score can fall
+from ~90 to ~0 between epochs while every episode still reaches the goal (the policy then
+comes to rest just outside the reward radius), and only these two fractions tell the cases
+apart.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import jax
@@ -18,8 +26,27 @@ def jitted_policy(learner: LearnerDef):
     return jax.jit(lambda state, obs: learner.act(state, obs, None, True))
 
 
+@dataclasses.dataclass(frozen=True)
+class Episodes:
+    returns: np.ndarray  # [N] undiscounted returns
+    reached_goal: np.ndarray | None  # [N] bool: success at some step (None: the env reports none)
+    ended_at_goal: np.ndarray | None  # [N] bool: success at the last step
+
+    def goal_summary(self) -> dict:
+        """The fractions of episodes that reached the goal and ended there ({} without one)."""
+        if self.reached_goal is None:
+            return {}
+        return {"goal_reached_fraction": float(self.reached_goal.mean()),
+                "goal_ended_fraction": float(self.ended_at_goal.mean())}
+
+
 def evaluate(task: Task, learner: LearnerDef, state, n_episodes: int, seed: int) -> np.ndarray:
     """Undiscounted returns of `n_episodes` episodes, each reset from rho with its own seed."""
+    return evaluate_episodes(task, learner, state, n_episodes, seed).returns
+
+
+def evaluate_episodes(task: Task, learner: LearnerDef, state, n_episodes: int, seed: int) -> Episodes:
+    """`evaluate`, with each episode's goal outcome where the env reports one."""
     if n_episodes <= 0:
         raise ValueError(f"Expect `n_episodes` to be positive, actually: {n_episodes}")
     policy = jitted_policy(learner)
@@ -27,6 +54,8 @@ def evaluate(task: Task, learner: LearnerDef, state, n_episodes: int, seed: int)
     obs = np.stack([env.reset(seed=seed * 100_003 + i)[0] for i, env in enumerate(envs)])
     returns = np.zeros(n_episodes)
     alive = np.ones(n_episodes, bool)
+    reached, success = np.zeros(n_episodes, bool), np.zeros(n_episodes, bool)
+    reports_success = False
     for t in range(task.horizon):
         actions = np.asarray(policy(state, obs.astype(np.float32)))
         if not np.all(np.isfinite(actions)):
@@ -35,13 +64,19 @@ def evaluate(task: Task, learner: LearnerDef, state, n_episodes: int, seed: int)
                 f"{task.name}: non-finite action {actions[bad]} in evaluation episode {bad}, step {t}"
             )
         for i in np.flatnonzero(alive):
-            o, r, terminated, truncated, _ = envs[i].step(actions[i])
+            o, r, terminated, truncated, info = envs[i].step(actions[i])
             obs[i] = o
             returns[i] += r
+            if "success" in info:
+                reports_success = True
+                success[i] = bool(info["success"])
+                reached[i] |= success[i]
             if terminated or truncated:
                 alive[i] = False
         if not alive.any():
             break
     for env in envs:
         env.close()
-    return returns
+    if not reports_success:
+        return Episodes(returns, None, None)
+    return Episodes(returns, reached, success)

@@ -42,7 +42,7 @@ from activerl.collect.start_clusters import StartClusterConfig, StartClusters, c
 from activerl.datasets.replay_buffer import BufferArrays, ReplayBuffer
 from activerl.datasets.transitions import DataSpec, Transitions
 from activerl.experiment.config import ExperimentConfig
-from activerl.experiment.evaluation import evaluate
+from activerl.experiment.evaluation import Episodes, evaluate_episodes
 from activerl.experiment.methods import get_method
 from activerl.experiment.progress import NullProgress
 from activerl.experiment.run_dir import RunDir, offline_path, run_path_for
@@ -78,7 +78,8 @@ def _train_in_chunks(train_fn, state, arrays: BufferArrays, n_steps: int, key, c
     return state, last
 
 
-def _scores(task, returns: np.ndarray) -> dict:
+def _scores(task, episodes: Episodes) -> dict:
+    returns = episodes.returns
     ours = task.normalized_score(returns)
     out = {"return_mean": float(returns.mean()), "return_std": float(returns.std()),
            "score_mean": float(ours.mean()), "score_std": float(ours.std()),
@@ -86,7 +87,7 @@ def _scores(task, returns: np.ndarray) -> dict:
     if task.d4rl_reference_returns is not None:
         d4rl = task.normalized_score(returns, reference="d4rl")
         out.update(score_d4rl_mean=float(d4rl.mean()), score_d4rl_std=float(d4rl.std()))
-    return out
+    return {**out, **episodes.goal_summary()}
 
 
 def _spec_for(task, offline: Transitions) -> DataSpec:
@@ -123,8 +124,8 @@ def scratch_phase(cfg: ExperimentConfig, task, spec: DataSpec, evaluate_now: boo
     evaluation = None
     if evaluate_now:
         progress.phase("from scratch: evaluating the random-init policy", 1)
-        returns = evaluate(task, learner, learner_state, cfg.eval_episodes, seed=_eval_seed(cfg.seed, 0))
-        evaluation = {**_scores(task, returns), "learner_metrics": {}}
+        episodes = evaluate_episodes(task, learner, learner_state, cfg.eval_episodes, _eval_seed(cfg.seed, 0))
+        evaluation = {**_scores(task, episodes), "learner_metrics": {}}
     return learner_state, evaluation, model_state
 
 
@@ -149,8 +150,8 @@ def offline_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataS
             cfg.train_chunk, progress)
         train_time = time.time() - t0
         progress.phase("offline: evaluating", 1)
-        returns = evaluate(task, learner, learner_state, cfg.eval_episodes, seed=_eval_seed(cfg.seed, 0))
-        evaluation = {**_scores(task, returns), "learner_metrics": train_metrics,
+        episodes = evaluate_episodes(task, learner, learner_state, cfg.eval_episodes, _eval_seed(cfg.seed, 0))
+        evaluation = {**_scores(task, episodes), "learner_metrics": train_metrics,
                       "wall_train_s": train_time}
         learner.save(learner_state, ldir / "learner.msgpack")
         atomic_write_json(ldir / "evaluation.json", evaluation)
@@ -363,9 +364,10 @@ def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = 
         uncertainty_after = float(agent.state_uncertainties(new.observations).mean())
 
         progress.phase(f"epoch {epoch}/{cfg.epochs}: evaluating", 1)
-        returns = evaluate(task, learner, learner_state, cfg.eval_episodes, seed=_eval_seed(cfg.seed, epoch))
+        episodes = evaluate_episodes(task, learner, learner_state, cfg.eval_episodes,
+                                     _eval_seed(cfg.seed, epoch))
         line = {
-            "epoch": epoch, "env_steps": env_steps, **_scores(task, returns),
+            "epoch": epoch, "env_steps": env_steps, **_scores(task, episodes),
             **_collection_summary(new, records),
             "threshold": threshold,
             "new_uncertainty_before_refit": uncertainty_before,
