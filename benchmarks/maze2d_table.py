@@ -14,6 +14,13 @@ skipped and unfinished ones resumed from their last epoch checkpoint, so the scr
 stopped (or run out of time) and started again. The offline phase is shared by every method
 of a task and seed. Runs that would duplicate another run exactly are not repeated: A+U is
 `active`, and `active-max` is `active` too (max is the paper's metric).
+
+The comparison to read is the `y25k` variant (the paper's Y = 25,000 learner steps per epoch):
+under the `cpu` preset's Y = 5,000 finetune cannot use its data and stays at the offline level
+(benchmarks/RESULTS.md), which flatters the active method. The presets stay for the ablations,
+whose cost at Y = 25,000 this machine cannot pay.
+
+    python benchmarks/maze2d_table.py --part variants --variants y25k --seeds 0 1 2
 """
 
 from __future__ import annotations
@@ -47,7 +54,8 @@ PARTS = {
                                 ("td3bc", "active"), ("td3bc", "rnd"))],
     "ablations": [(t, "td3bc", m, "") for t in ABLATION_TASKS for m in ("I+R", "I+P", "I+U", "A+R", "A+P")],
     "metrics": [(t, "td3bc", f"active-{m}", "") for t in MAIN_TASKS for m in ("var", "mean", "min")],
-    "variants": [(t, "td3bc", m, v) for t in MAIN_TASKS for v in VARIANTS for m in ("finetune", "active")],
+    "variants": [(t, "td3bc", m, v) for t in MAIN_TASKS for v in VARIANTS
+                 for m in (("finetune", "active", "rnd") if v == "y25k" else ("finetune", "active"))],
     # the appendix's fixed-initial-state variant, beside `main`'s finetune and active
     "restricted": [(t, "td3bc", "restricted", "") for t in MAIN_TASKS],
     # the zero-dataset ablation; always under protocol `online`
