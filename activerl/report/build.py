@@ -9,7 +9,7 @@ from activerl.files import atomic_write_text
 from activerl.report.curves import bar_figure, learning_curves_figure
 from activerl.report.runs import find_runs, group_runs
 from activerl.report.stats import curve_from_runs
-from activerl.report.tables import iqm_table, task_table
+from activerl.report.tables import goal_table, iqm_table, task_table
 
 SCALES = (("score_mean", "ours", "normalised score (our reference returns)"),
           ("score_d4rl_mean", "d4rl", "normalised score (D4RL reference returns)"))
@@ -36,6 +36,11 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
         md += [f"## Scores on the {scale} scale", ""]
         for task in sorted(have):
             md += [f"### {task}", "", task_table(task, have[task], key, with_paper=(scale == "d4rl")), ""]
+        if scale == "ours":
+            for task in sorted(have):
+                goals = goal_table(have[task])
+                if goals:
+                    md += [f"### {task}: goal outcome of the last evaluation", "", goals, ""]
         if len(have) > 1:
             md += [f"### IQM over tasks ({scale} scale)", "", iqm_table(have, key, "final"), "",
                    iqm_table(have, key, "last-2"), ""]

@@ -49,6 +49,26 @@ def task_table(task: str, by_label: dict, key: str = "score_mean", with_paper: b
     return "\n".join(lines)
 
 
+GOAL_FIELDS = ("goal_reached_fraction", "goal_ended_fraction")
+
+
+def goal_table(by_label: dict) -> str:
+    """Per method, over the seeds whose last evaluation recorded it: the fraction of episodes
+    that reached the goal and the fraction that ended there. A low score with a high "reached"
+    is a policy that finds the goal and comes to rest outside its reward radius. '' when no
+    run recorded goal outcomes (older runs, tasks without a goal)."""
+    rows = []
+    for label in sorted(by_label, key=lambda label: _method_order(by_label[label][0])):
+        last = [r.metrics[-1] for r in by_label[label] if all(f in r.metrics[-1] for f in GOAL_FIELDS)]
+        if last:
+            reached, ended = (np.array([m[f] for m in last]) for f in GOAL_FIELDS)
+            rows.append(f"| {label} | {len(last)} | {_ms(100 * reached)} | {_ms(100 * ended)} |")
+    if not rows:
+        return ""
+    return "\n".join(["| method | seeds | reached the goal (% of episodes) | ended at the goal (%) |",
+                      "|---|---|---|---|", *rows])
+
+
 def iqm_table(grouped: dict, key: str = "score_mean", which: str = "final") -> str:
     """Per method present on every task: IQM over tasks x seeds with a 95% bootstrap CI."""
     pick = {"final": final_score, "last-2": last_two_score, "best": best_score}[which]

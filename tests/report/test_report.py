@@ -8,7 +8,7 @@ import pytest
 from activerl.report.build import build_report
 from activerl.report.runs import find_runs, group_runs
 from activerl.report.stats import Curve, curve_from_runs, fewer_interactions, iqm, iqm_with_ci, steps_to_reach
-from activerl.report.tables import task_table
+from activerl.report.tables import goal_table, task_table
 
 
 def write_run(root, task, method, seed, scores, learner="td3bc", steps_per_epoch=5000, variant=""):
@@ -120,3 +120,20 @@ def test_inconsistent_env_steps_are_an_error(tmp_path):
 def test_no_runs_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="no run directories"):
         find_runs(tmp_path)
+
+
+def test_goal_outcomes_are_tabled_only_where_recorded(tmp_path):
+    task = "maze2d-medium-easy"
+    write_run(tmp_path, task, "finetune", 0, [0, 90, 0])  # an older run: no goal fields
+    for seed, (reached, ended) in enumerate([(1.0, 0.0), (0.9, 0.5)]):
+        d = write_run(tmp_path, task, "active", seed, [0, 50, 10])
+        lines = [json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()]
+        lines[-1].update(goal_reached_fraction=reached, goal_ended_fraction=ended)
+        (d / "metrics.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+    by_label = group_runs(find_runs(tmp_path))[task]
+    rows = [line.split(" | ") for line in goal_table(by_label).splitlines()[2:]]
+    assert [r[0].strip("| ") for r in rows] == ["active"]  # finetune recorded none
+    assert rows[0][1:] == ["2", "95.0 ± 5.0", "25.0 ± 25.0 |"]
+    assert goal_table({"finetune": by_label["finetune"]}) == ""
+    report = build_report(tmp_path).read_text()
+    assert "goal outcome of the last evaluation" in report
