@@ -23,14 +23,13 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_
 
 import numpy as np  # noqa: E402
 
-from activerl.experiment.evaluation import jitted_policy  # noqa: E402
-from activerl.experiment.loop import _eval_seed  # noqa: E402
+from activerl.experiment.evaluation import jitted_policy, reset_seed  # noqa: E402
+from activerl.experiment.loop import eval_seed  # noqa: E402
 from activerl.experiment.run_dir import RunDir  # noqa: E402
 from activerl.files import atomic_write_json, read_json  # noqa: E402
 from activerl.learners.protocol import get_learner  # noqa: E402
+from activerl.tasks.maze2d import GOAL_RADIUS  # noqa: E402
 from activerl.tasks.registry import get_task  # noqa: E402
-
-GOAL_RADIUS = 0.5  # maze2d's reward radius
 
 
 def endpoints(task, learner, state, n_episodes: int, seed: int) -> list[dict]:
@@ -40,25 +39,25 @@ def endpoints(task, learner, state, n_episodes: int, seed: int) -> list[dict]:
     rows = []
     for i in range(n_episodes):
         env = task.make_env()
-        obs, _ = env.reset(seed=seed * 100_003 + i)
-        xy, ret = [obs[:2].copy()], 0.0
+        obs, _ = env.reset(seed=reset_seed(seed, i))
+        xy, inside, ret = [obs[:2].copy()], [False], 0.0
         for _ in range(task.horizon):
             action = np.asarray(policy(state, obs[None].astype(np.float32)))[0]
-            obs, r, terminated, truncated, _ = env.step(action)
+            obs, r, terminated, truncated, info = env.step(action)
             xy.append(obs[:2].copy())
+            inside.append(bool(info["success"]))  # the env's own test of the reward radius
             ret += r
             if terminated or truncated:
                 break
         env.close()
-        xy = np.array(xy)
+        xy, inside = np.array(xy), np.array(inside)
         dist = np.hypot(*(xy - np.asarray(task.goal_xy)).T)
-        inside = dist < GOAL_RADIUS
         rows.append({"episode": i, "start": [round(float(v), 2) for v in xy[0]],
                      "end": [round(float(v), 2) for v in xy[-1]],
                      "return": ret, "min_goal_distance": float(dist.min()),
                      "end_goal_distance": float(dist[-1]),
                      "first_step_in_radius": int(np.argmax(inside)) if inside.any() else None,
-                     "share_in_radius": float(inside.mean())})
+                     "ended_in_radius": bool(inside[-1]), "share_in_radius": float(inside[1:].mean())})
     return rows
 
 
@@ -77,7 +76,7 @@ def main() -> int:
     epoch = int(read_json(checkpoint / "state.json")["epoch"])
     task, learner = get_task(cfg["task"]), get_learner(cfg["learner"])
     state = learner.load(checkpoint / "learner.msgpack")
-    rows = endpoints(task, learner, state, int(cfg["eval_episodes"]), _eval_seed(int(cfg["seed"]), epoch))
+    rows = endpoints(task, learner, state, int(cfg["eval_episodes"]), eval_seed(int(cfg["seed"]), epoch))
     recorded = next(m for m in run.read_metrics() if m["epoch"] == epoch)
     goal = [round(float(v), 2) for v in task.goal_xy]
     print(f"{run.root} epoch {epoch}: goal {goal}, radius {GOAL_RADIUS}")
@@ -89,7 +88,7 @@ def main() -> int:
     returns = np.array([r["return"] for r in rows])
     score = float(np.mean(task.normalized_score(returns)))
     came = sum(r["first_step_in_radius"] is not None for r in rows)
-    ended = sum(r["end_goal_distance"] < GOAL_RADIUS for r in rows)
+    ended = sum(r["ended_in_radius"] for r in rows)
     print(f"replayed mean score {score:.1f}, recorded {recorded['score_mean']:.1f}; episodes that came "
           f"within the radius: {came}/{len(rows)}, ended in it: {ended}/{len(rows)}")
     if args.json:

@@ -40,6 +40,11 @@ class Episodes:
                 "goal_ended_fraction": float(self.ended_at_goal.mean())}
 
 
+def reset_seed(seed: int, episode: int) -> int:
+    """The reset seed of evaluation episode `episode` of an evaluation seeded `seed`."""
+    return seed * 100_003 + episode
+
+
 def evaluate(task: Task, learner: LearnerDef, state, n_episodes: int, seed: int) -> np.ndarray:
     """Undiscounted returns of `n_episodes` episodes, each reset from rho with its own seed."""
     return evaluate_episodes(task, learner, state, n_episodes, seed).returns
@@ -51,7 +56,7 @@ def evaluate_episodes(task: Task, learner: LearnerDef, state, n_episodes: int, s
         raise ValueError(f"Expect `n_episodes` to be positive, actually: {n_episodes}")
     policy = jitted_policy(learner)
     envs = [task.make_env() for _ in range(n_episodes)]
-    obs = np.stack([env.reset(seed=seed * 100_003 + i)[0] for i, env in enumerate(envs)])
+    obs = np.stack([env.reset(seed=reset_seed(seed, i))[0] for i, env in enumerate(envs)])
     returns = np.zeros(n_episodes)
     alive = np.ones(n_episodes, bool)
     reached, success = np.zeros(n_episodes, bool), np.zeros(n_episodes, bool)

@@ -124,7 +124,7 @@ def scratch_phase(cfg: ExperimentConfig, task, spec: DataSpec, evaluate_now: boo
     evaluation = None
     if evaluate_now:
         progress.phase("from scratch: evaluating the random-init policy", 1)
-        episodes = evaluate_episodes(task, learner, learner_state, cfg.eval_episodes, _eval_seed(cfg.seed, 0))
+        episodes = evaluate_episodes(task, learner, learner_state, cfg.eval_episodes, eval_seed(cfg.seed, 0))
         evaluation = {**_scores(task, episodes), "learner_metrics": {}}
     return learner_state, evaluation, model_state
 
@@ -150,7 +150,7 @@ def offline_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataS
             cfg.train_chunk, progress)
         train_time = time.time() - t0
         progress.phase("offline: evaluating", 1)
-        episodes = evaluate_episodes(task, learner, learner_state, cfg.eval_episodes, _eval_seed(cfg.seed, 0))
+        episodes = evaluate_episodes(task, learner, learner_state, cfg.eval_episodes, eval_seed(cfg.seed, 0))
         evaluation = {**_scores(task, episodes), "learner_metrics": train_metrics,
                       "wall_train_s": train_time}
         learner.save(learner_state, ldir / "learner.msgpack")
@@ -220,7 +220,8 @@ def reach_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataSpe
     return goal_policy, clusters
 
 
-def _eval_seed(seed: int, epoch: int) -> int:
+def eval_seed(seed: int, epoch: int) -> int:
+    """The seed of epoch `epoch`'s evaluation (epoch 0: the offline policy's)."""
     return 1_000_003 * (seed + 1) + epoch
 
 
@@ -365,7 +366,7 @@ def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = 
 
         progress.phase(f"epoch {epoch}/{cfg.epochs}: evaluating", 1)
         episodes = evaluate_episodes(task, learner, learner_state, cfg.eval_episodes,
-                                     _eval_seed(cfg.seed, epoch))
+                                     eval_seed(cfg.seed, epoch))
         line = {
             "epoch": epoch, "env_steps": env_steps, **_scores(task, episodes),
             **_collection_summary(new, records),

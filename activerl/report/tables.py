@@ -34,7 +34,7 @@ def task_table(task: str, by_label: dict, key: str = "score_mean", with_paper: b
         header.append("paper (D4RL scale)")
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     curves = {label: curve_from_runs(runs, key) for label, runs in by_label.items()}
-    for label in sorted(curves, key=lambda label: _method_order(by_label[label][0])):
+    for label in _in_method_order(by_label):
         c = curves[label]
         base_label = _baseline_for(by_label[label][0], curves)
         fewer = None if base_label in (None, label) else fewer_interactions(c, curves[base_label])
@@ -58,7 +58,7 @@ def goal_table(by_label: dict) -> str:
     is a policy that finds the goal and comes to rest outside its reward radius. '' when no
     run recorded goal outcomes (older runs, tasks without a goal)."""
     rows = []
-    for label in sorted(by_label, key=lambda label: _method_order(by_label[label][0])):
+    for label in _in_method_order(by_label):
         last = [r.metrics[-1] for r in by_label[label] if all(f in r.metrics[-1] for f in GOAL_FIELDS)]
         if last:
             reached, ended = (np.array([m[f] for m in last]) for f in GOAL_FIELDS)
@@ -74,8 +74,7 @@ def iqm_table(grouped: dict, key: str = "score_mean", which: str = "final") -> s
     pick = {"final": final_score, "last-2": last_two_score, "best": best_score}[which]
     labels = set.intersection(*(set(by_label) for by_label in grouped.values())) if grouped else set()
     lines = [f"| method | IQM of {which} score | 95% CI | tasks |", "|---|---|---|---|"]
-    first_runs = {label: next(g[label][0] for g in grouped.values()) for label in labels}
-    for label in sorted(labels, key=lambda label: _method_order(first_runs[label])):
+    for label in _in_method_order({label: next(g[label] for g in grouped.values()) for label in labels}):
         per_task = [pick(curve_from_runs(grouped[t][label], key)) for t in sorted(grouped)]
         m, lo, hi = iqm_with_ci(per_task)
         lines.append(f"| {label} | {m:.1f} | [{lo:.1f}, {hi:.1f}] | {len(per_task)} |")
@@ -94,6 +93,11 @@ def _baseline_for(run: RunRecord, curves: dict) -> str | None:
     if run.variant and f"{baseline}+{run.variant}" in curves:
         return f"{baseline}+{run.variant}"
     return baseline if baseline in curves else None
+
+
+def _in_method_order(by_label: dict) -> list[str]:
+    """The labels of `by_label` (label -> runs) in the paper's column order, variants after."""
+    return sorted(by_label, key=lambda label: _method_order(by_label[label][0]))
 
 
 def _method_order(run: RunRecord):
