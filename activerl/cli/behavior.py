@@ -110,6 +110,7 @@ def _export(cmd: Export) -> int:
             "sac_updates": int(state.step), "env_steps": None if step_line is None else step_line["step"],
             "training_wall_s": None if step_line is None else step_line["wall_s"],
             "training_eval_return": None if step_line is None else step_line["eval_return_mean"],
+            "training_segments": _segments(out),
             "evaluation": {"episodes": cmd.eval_episodes, "seeds": "SeedSequence([seed, 3])",
                            "deterministic_mean": float(det.mean()), "deterministic_std": float(det.std()),
                            "sampled_mean": float(sampled.mean()), "sampled_std": float(sampled.std())}}
@@ -120,6 +121,18 @@ def _export(cmd: Export) -> int:
           f"{sampled.mean():.1f} +- {sampled.std():.1f} over {cmd.eval_episodes} episodes; "
           f"wrote {jpath}, {wpath}")
     return 0
+
+
+def _segments(out: Path) -> list | None:
+    """The XLA flags and jax version of each training start / resume, from the newest checkpoint
+    (runs from before they were recorded: None)."""
+    from activerl.files import read_json
+
+    latest = out / "checkpoint" / "latest.json"
+    if not latest.is_file():
+        return None
+    driver = read_json(out / "checkpoint" / read_json(latest)["dir"] / "driver.json")
+    return driver.get("segments")
 
 
 def main(argv: list[str]) -> int:

@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import os
 import shutil
 import time
 from collections.abc import Callable
@@ -248,6 +249,10 @@ class BehaviorTrainer:
             self.print(f"{self.out}: already done ({d['done']}) at step {d['step']:,}")
             return d
         env, buf = self.env, self.buffer
+        # XLA's threading changes float summation order, so a resumed run continues bit for bit
+        # only under the same flags: every start and resume records them (export ships the list).
+        d.setdefault("segments", []).append({"step": d["step"], "xla_flags": os.environ.get("XLA_FLAGS", ""),
+                                             "jax": jax.__version__})
         t_start, wall0 = time.time(), d["wall_s"]
         policy = self.policy()
         obs, _ = env.reset(seed=_episode_seed(cfg.seed, d["episode"]))
