@@ -107,6 +107,13 @@ class RunDir:
         atomic_write_with(base.with_suffix(".npz"), lambda p: np.savez_compressed(p, **fields))
         atomic_write_json(base.with_suffix(".json"), json_safe({"epoch": epoch, "trajectories": records}))
 
+    def load_collection_records(self, epoch: int) -> list[dict]:
+        """The per-trajectory records of `epoch` (what `save_collected` wrote beside the data)."""
+        path = (self.collected_dir / f"epoch_{epoch:03d}").with_suffix(".json")
+        if not path.is_file():
+            raise FileNotFoundError(f"no collection records for epoch {epoch} at {path}")
+        return read_json(path)["trajectories"]
+
     def load_collected(self, epoch: int) -> Transitions:
         path = (self.collected_dir / f"epoch_{epoch:03d}").with_suffix(".npz")
         if not path.is_file():

@@ -9,7 +9,7 @@ from activerl.files import atomic_write_text
 from activerl.report.curves import bar_figure, learning_curves_figure
 from activerl.report.runs import find_runs, group_runs
 from activerl.report.stats import curve_from_runs
-from activerl.report.tables import goal_table, iqm_table, task_table
+from activerl.report.tables import collection_table, goal_table, iqm_table, task_table
 
 SCALES = (("score_mean", "ours", "normalised score (our reference returns)"),
           ("score_d4rl_mean", "d4rl", "normalised score (D4RL reference returns)"))
@@ -41,6 +41,9 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
                 goals = goal_table(have[task])
                 if goals:
                     md += [f"### {task}: goal outcome of the last evaluation", "", goals, ""]
+                collected = collection_table(have[task])
+                if collected:
+                    md += [f"### {task}: what the collected data held", "", collected, ""]
         if len(have) > 1:
             md += [f"### IQM over tasks ({scale} scale)", "", iqm_table(have, key, "final"), "",
                    iqm_table(have, key, "last-2"), ""]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from activerl.experiment.run_dir import RunDir
 from activerl.report.paper_numbers import paper_value
 from activerl.report.runs import RunRecord
 from activerl.report.stats import (
@@ -67,6 +68,40 @@ def goal_table(by_label: dict) -> str:
         return ""
     return "\n".join(["| method | seeds | reached the goal (% of episodes) | ended at the goal (%) |",
                       "|---|---|---|---|", *rows])
+
+
+def collection_table(by_label: dict) -> str:
+    """What each method's online data held, from the per-trajectory records (mean ± std over
+    seeds): trajectories per epoch, their mean length, the share of them that earned any
+    reward, the reward collected over all epochs (maze: rewarding steps), and the first epoch
+    that collected any. Sparse-reward tasks learn from that reward, so a method that finds the
+    goal early but collects little reward there shows it here. '' when no run kept records."""
+    rows = []
+    for label in _in_method_order(by_label):
+        per_seed = [s for s in (_collection_summary(r) for r in by_label[label]) if s is not None]
+        if not per_seed:
+            continue
+        cols = np.array(per_seed, np.float64).T  # (5 fields, seeds)
+        rows.append(f"| {label} | {len(per_seed)} | " + " | ".join(_ms(c) for c in cols) + " |")
+    if not rows:
+        return ""
+    return "\n".join(["| method | seeds | trajectories / epoch | mean length | with reward (%) | "
+                      "reward collected | first epoch with reward |", "|---|---|---|---|---|---|---|", *rows])
+
+
+def _collection_summary(run: RunRecord) -> tuple[float, ...] | None:
+    run_dir, n_epochs = RunDir(run.path), len(run.metrics) - 1
+    try:
+        epochs = [run_dir.load_collection_records(e) for e in range(1, n_epochs + 1)]
+    except FileNotFoundError:
+        return None
+    if n_epochs < 1 or not all(epochs):
+        return None
+    returns = [np.array([t["episode_return"] for t in ep], np.float64) for ep in epochs]
+    lengths = np.concatenate([[t["length"] for t in ep] for ep in epochs])
+    every = np.concatenate(returns)
+    first = next((e + 1 for e, r in enumerate(returns) if (r > 0).any()), np.nan)
+    return (len(every) / n_epochs, lengths.mean(), 100 * (every > 0).mean(), every.sum(), first)
 
 
 def iqm_table(grouped: dict, key: str = "score_mean", which: str = "final") -> str:

@@ -8,7 +8,7 @@ import pytest
 from activerl.report.build import build_report
 from activerl.report.runs import find_runs, group_runs
 from activerl.report.stats import Curve, curve_from_runs, fewer_interactions, iqm, iqm_with_ci, steps_to_reach
-from activerl.report.tables import goal_table, task_table
+from activerl.report.tables import collection_table, goal_table, task_table
 
 
 def write_run(root, task, method, seed, scores, learner="td3bc", steps_per_epoch=5000, variant=""):
@@ -137,3 +137,23 @@ def test_goal_outcomes_are_tabled_only_where_recorded(tmp_path):
     assert goal_table({"finetune": by_label["finetune"]}) == ""
     report = build_report(tmp_path).read_text()
     assert "goal outcome of the last evaluation" in report
+
+
+def test_collection_table_summarises_the_trajectory_records(tmp_path):
+    task = "maze2d-medium-easy"
+    write_run(tmp_path, task, "finetune", 0, [0, 5, 5])  # no records kept: no row
+    d = write_run(tmp_path, task, "active", 0, [0, 50, 10])
+    epochs = [[(0.0, 40), (0.0, 60)],  # epoch 1: two trajectories, no reward
+              [(12.0, 100), (0.0, 20), (3.0, 30), (0.0, 50)]]  # epoch 2: the first reward
+    (d / "collected").mkdir()
+    for e, trajs in enumerate(epochs, start=1):
+        records = [{"episode_return": r, "length": n} for r, n in trajs]
+        path = d / "collected" / f"epoch_{e:03d}.json"
+        path.write_text(json.dumps({"epoch": e, "trajectories": records}))
+    by_label = group_runs(find_runs(tmp_path))[task]
+    rows = [line.split(" | ") for line in collection_table(by_label).splitlines()[2:]]
+    assert [r[0].strip("| ") for r in rows] == ["active"]
+    # 6 trajectories over 2 epochs, mean length 50, 2 of 6 rewarded, 15 reward, first in epoch 2
+    assert rows[0][1:] == ["1", "3.0", "50.0", "33.3", "15.0", "2.0 |"]
+    assert collection_table({"finetune": by_label["finetune"]}) == ""
+    assert "what the collected data held" in build_report(tmp_path).read_text()
