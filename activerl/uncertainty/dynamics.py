@@ -38,7 +38,6 @@ from activerl.uncertainty.networks import (
     scale_actions,
     standardize_obs,
 )
-from activerl.uncertainty.protocol import UncertaintyDef, register
 from activerl.uncertainty.training import UncertaintyState
 
 NAME = "dynamics"
@@ -127,15 +126,4 @@ def pair_uncertainty(state: UncertaintyState, obs: jax.Array, actions: jax.Array
     return disagreement(pred, state.config.metric).reshape(b, m)
 
 
-def save(state: UncertaintyState, path) -> None:
-    training.save_state(NAME, state, path)
-
-
-def load(path) -> UncertaintyState:
-    return training.load_state(NAME, DynamicsConfig, init, path)
-
-
-DEFINITION = register(UncertaintyDef(
-    name=NAME, config_cls=DynamicsConfig, init=init, fit=fit,
-    state_uncertainty=state_uncertainty, pair_uncertainty=pair_uncertainty, save=save, load=load,
-))
+DEFINITION = training.define(NAME, DynamicsConfig, init, fit, state_uncertainty, pair_uncertainty)

@@ -31,7 +31,6 @@ from activerl.uncertainty.networks import (
     scale_actions,
     standardize_obs,
 )
-from activerl.uncertainty.protocol import UncertaintyDef, register
 from activerl.uncertainty.training import UncertaintyState
 
 NAME = "rnd"
@@ -115,15 +114,4 @@ def pair_uncertainty(state: UncertaintyState, obs: jax.Array, actions: jax.Array
     return err[0].reshape(b, m)
 
 
-def save(state: UncertaintyState, path) -> None:
-    training.save_state(NAME, state, path)
-
-
-def load(path) -> UncertaintyState:
-    return training.load_state(NAME, RNDConfig, init, path)
-
-
-DEFINITION = register(UncertaintyDef(
-    name=NAME, config_cls=RNDConfig, init=init, fit=fit,
-    state_uncertainty=state_uncertainty, pair_uncertainty=pair_uncertainty, save=save, load=load,
-))
+DEFINITION = training.define(NAME, RNDConfig, init, fit, state_uncertainty, pair_uncertainty)

@@ -6,6 +6,7 @@ and one save/load pair (config + spec + arrays in one atomically written file).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import os
 from collections.abc import Callable
@@ -22,6 +23,7 @@ import optax
 from activerl.datasets.replay_buffer import Batch, BufferArrays, sample_batch
 from activerl.datasets.transitions import DataSpec
 from activerl.files import atomic_write_bytes
+from activerl.uncertainty.protocol import UncertaintyDef, register
 
 FORMAT_VERSION = 1
 
@@ -146,3 +148,12 @@ def load_state(model_name: str, config_cls: type, init: Callable, path: str | os
     if want != got:
         raise ValueError(f"{path}: array shapes {got} differ from those its config builds, {want}")
     return jax.tree_util.tree_map(jnp.asarray, state)
+
+
+def define(name: str, config_cls: type, init: Callable, fit: Callable, state_uncertainty: Callable,
+           pair_uncertainty: Callable) -> UncertaintyDef:
+    """Register a model whose checkpoints are the shared msgpack file above."""
+    return register(UncertaintyDef(
+        name=name, config_cls=config_cls, init=init, fit=fit, state_uncertainty=state_uncertainty,
+        pair_uncertainty=pair_uncertainty, save=functools.partial(save_state, name),
+        load=functools.partial(load_state, name, config_cls, init)))
