@@ -46,7 +46,14 @@ VARIANTS = {
     # ... and TD3+BC's alpha kept at 2.5 while fine-tuning (no 5x decay of the BC weight); its
     # offline phase is its own (the cached offline state carries the learner config)
     "y25k-alpha1": {"learner_steps_per_epoch": 25_000, "learner_overrides": {"finetune_alpha_factor": 1.0}},
+    # ... and active without early termination: every trajectory runs to the task horizon (a
+    # diagnostic, not the paper's method: does stopping on `known` starve the learner of the
+    # data of staying at the goal?). Finetune has no early stop, so its baseline is y25k's.
+    "y25k-noterm": {"learner_steps_per_epoch": 25_000,
+                    "agent_overrides": {"termination": "horizon", "max_trajectory_steps": None}},
 }
+# The methods each variant runs (default: finetune and active).
+VARIANT_METHODS = {"y25k": ("finetune", "active", "rnd"), "y25k-noterm": ("active",)}
 PARTS = {
     # (task, learner, method, variant)
     "main": [(t, learner, m, "") for t in MAIN_TASKS
@@ -55,7 +62,7 @@ PARTS = {
     "ablations": [(t, "td3bc", m, "") for t in ABLATION_TASKS for m in ("I+R", "I+P", "I+U", "A+R", "A+P")],
     "metrics": [(t, "td3bc", f"active-{m}", "") for t in MAIN_TASKS for m in ("var", "mean", "min")],
     "variants": [(t, "td3bc", m, v) for t in MAIN_TASKS for v in VARIANTS
-                 for m in (("finetune", "active", "rnd") if v == "y25k" else ("finetune", "active"))],
+                 for m in VARIANT_METHODS.get(v, ("finetune", "active"))],
     # the appendix's fixed-initial-state variant, beside `main`'s finetune and active
     "restricted": [(t, "td3bc", "restricted", "") for t in MAIN_TASKS],
     # the zero-dataset ablation; always under protocol `online`

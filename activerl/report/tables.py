@@ -123,10 +123,14 @@ _ORDER = ["bc-offline", "offline", "finetune", "rnd", "active", "I+R", "I+P", "I
 
 def _baseline_for(run: RunRecord, curves: dict) -> str | None:
     """The label of `run`'s baseline: finetune (online-td3 for the zero-dataset methods) of
-    the same variant where there is one, else the preset's."""
+    the same variant where there is one, else of the variant it extends (`y25k-noterm` extends
+    `y25k`: names grow by '-'), else the preset's."""
     baseline = ONLINE_BASELINE if run.name.startswith("online-") else BASELINE
-    if run.variant and f"{baseline}+{run.variant}" in curves:
-        return f"{baseline}+{run.variant}"
+    variant = run.variant
+    while variant:
+        if f"{baseline}+{variant}" in curves:
+            return f"{baseline}+{variant}"
+        variant = variant.rpartition("-")[0]
     return baseline if baseline in curves else None
 
 

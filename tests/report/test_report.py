@@ -98,6 +98,17 @@ def test_a_variant_is_its_own_row_and_compares_with_finetune_of_the_same_variant
     assert rows["A+U"][7] == "-"  # never reaches the preset finetune's 50
 
 
+def test_a_variant_without_its_own_finetune_compares_with_the_variant_it_extends(tmp_path):
+    task = "maze2d-medium-easy"
+    write_run(tmp_path, task, "finetune", 0, [0, 80, 80])
+    write_run(tmp_path, task, "finetune", 0, [0, 10, 20], variant="y25k")
+    write_run(tmp_path, task, "active", 0, [0, 20, 30], variant="y25k-noterm")
+    by_label = group_runs(find_runs(tmp_path))[task]
+    rows = {line.split("|")[1].strip(): [x.strip() for x in line.strip("|").split("|")]
+            for line in task_table(task, by_label, with_paper=False).splitlines()[2:]}
+    assert rows["active+y25k-noterm"][7] == "50.0"  # finetune+y25k's best 20 at 5k of 10k, not "-"
+
+
 def test_online_methods_compare_with_online_td3(tmp_path):
     task = "maze2d-medium-easy"
     write_run(tmp_path, task, "finetune", 0, [0, 90, 90])
