@@ -51,9 +51,15 @@ VARIANTS = {
     # data of staying at the goal?). Finetune has no early stop, so its baseline is y25k's.
     "y25k-noterm": {"learner_steps_per_epoch": 25_000,
                     "agent_overrides": {"termination": "horizon", "max_trajectory_steps": None}},
+    # ... and the uncertainty model refit on uniform batches of all the agent's data, where the
+    # presets draw half of each refit batch from the newest epoch (our choice; the paper is
+    # silent): on maze2d-large-hard the presets' active alternates between the goal region and
+    # elsewhere epoch by epoch (RESULTS.md). Finetune does not collect by uncertainty: y25k's.
+    "y25k-recent0": {"learner_steps_per_epoch": 25_000, "refit_recent_fraction": 0.0},
 }
 # The methods each variant runs (default: finetune and active).
-VARIANT_METHODS = {"y25k": ("finetune", "active", "rnd"), "y25k-noterm": ("active",)}
+VARIANT_METHODS = {"y25k": ("finetune", "active", "rnd"), "y25k-noterm": ("active",),
+                   "y25k-recent0": ("active",)}
 PARTS = {
     # (task, learner, method, variant)
     "main": [(t, learner, m, "") for t in MAIN_TASKS
