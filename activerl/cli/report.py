@@ -16,6 +16,9 @@ class ReportArgs:
     runs_dir: tyro.conf.Positional[str]  # a directory holding run directories (searched recursively)
     out: str | None = None  # where report.md and the PNGs go (default: RUNS_DIR/report)
     evolution_epochs: tuple[int, ...] = (1, 4, 8, 16)  # epochs shown in the dataset-evolution figure
+    # protocol variants drawn in that figure ("" = the presets); default: the presets where a task
+    # has them, else every variant with both an active and a finetune run
+    evolution_variants: tuple[str, ...] | None = None
 
 
 def main(argv: list[str]) -> int:
@@ -23,7 +26,8 @@ def main(argv: list[str]) -> int:
     from activerl.report.build import build_report
 
     try:
-        path = build_report(Path(args.runs_dir), Path(args.out) if args.out else None, args.evolution_epochs)
+        path = build_report(Path(args.runs_dir), Path(args.out) if args.out else None, args.evolution_epochs,
+                            args.evolution_variants)
     except (FileNotFoundError, ValueError) as e:
         print(f"activerl report: {e}", file=sys.stderr)
         return 2

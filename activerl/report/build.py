@@ -15,7 +15,8 @@ SCALES = (("score_mean", "ours", "normalised score (our reference returns)"),
           ("score_d4rl_mean", "d4rl", "normalised score (D4RL reference returns)"))
 
 
-def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4, 8, 16)) -> Path:
+def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4, 8, 16),
+                 evolution_variants: tuple[str, ...] | None = None) -> Path:
     runs = find_runs(runs_dir)
     grouped = group_runs(runs)
     out = out or runs_dir / "report"
@@ -52,20 +53,32 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
         bar_figure(curves, out / f"final-scores-{scale}.png", ylabel)
         md += [f"![learning curves]({f'learning-curves-{scale}.png'})", "",
                f"![final scores]({f'final-scores-{scale}.png'})", ""]
-    md += _evolution_figures(grouped, out, evolution_epochs)
+    md += _evolution_figures(grouped, out, evolution_epochs, evolution_variants)
     path = out / "report.md"
     atomic_write_text(path, "\n".join(md) + "\n")
     return path
 
 
-def _evolution_figures(grouped, out: Path, show) -> list[str]:
+def _evolution_variants(by_label: dict, wanted: tuple[str, ...] | None) -> list[str]:
+    """The variants to draw: `wanted`, else the presets if the task has them, else every variant
+    with both an active and a finetune run (so the figures come in comparable pairs)."""
+    paired = sorted({r[0].variant for r in by_label.values() if r[0].name == "active"}
+                    & {r[0].variant for r in by_label.values() if r[0].name == "finetune"})
+    if wanted is not None:
+        return [v for v in wanted if any(r[0].variant == v for r in by_label.values())]
+    return [""] if "" in paired else paired
+
+
+def _evolution_figures(grouped, out: Path, show, variants: tuple[str, ...] | None = None) -> list[str]:
     """For maze tasks, the dataset-evolution figure of the first seed of active and finetune."""
     from activerl.report.trajectories import dataset_evolution_figure
     from activerl.tasks import get_task
 
     md = []
     for task_name, by_label in sorted(grouped.items()):
-        for label in ("active", "finetune"):
+        labels = [f"{m}+{v}" if v else m for v in _evolution_variants(by_label, variants)
+                  for m in ("active", "finetune")]
+        for label in labels:
             if label not in by_label:
                 continue
             record = by_label[label][0]
@@ -79,7 +92,7 @@ def _evolution_figures(grouped, out: Path, show) -> list[str]:
             task = get_task(task_name, num_samples=cfg.get("num_samples"), seed=cfg.get("dataset_seed", 0))
             offline_xy = task.offline_dataset(progress=False).observations[:, :2]
             grids = [run.load_uncertainty_grid(e) for e in range(0, n_epochs + 1)]
-            name = f"evolution-{task_name}-{label}.png"
+            name = f"evolution-{task_name}-{label.replace('+', '-')}.png"
             dataset_evolution_figure(task, offline_xy, epochs, grids, list(show), out / name,
                                      title=f"{task_name}: {label} (seed {record.seed})")
             md += [f"### Dataset evolution: {task_name}, {label}", "", f"![evolution]({name})", ""]

@@ -168,3 +168,18 @@ def test_collection_table_summarises_the_trajectory_records(tmp_path):
     assert rows[0][1:] == ["1", "3.0", "50.0", "33.3", "15.0", "2.0 |"]
     assert collection_table({"finetune": by_label["finetune"]}) == ""
     assert "what the collected data held" in build_report(tmp_path).read_text()
+
+
+def test_evolution_figures_pick_the_presets_else_the_paired_variants(tmp_path):
+    from activerl.report.build import _evolution_variants
+
+    task = "maze2d-large-easy"
+    write_run(tmp_path, task, "finetune", 0, [0, 1], variant="y25k")
+    write_run(tmp_path, task, "active", 0, [0, 1], variant="y25k")
+    write_run(tmp_path, task, "active", 0, [0, 1], variant="y25k-noterm")  # no finetune: unpaired
+    by_label = group_runs(find_runs(tmp_path))[task]
+    assert _evolution_variants(by_label, None) == ["y25k"]
+    assert _evolution_variants(by_label, ("", "y25k-noterm")) == ["y25k-noterm"]  # "" absent here
+    write_run(tmp_path, task, "finetune", 0, [0, 1])
+    write_run(tmp_path, task, "active", 0, [0, 1])
+    assert _evolution_variants(group_runs(find_runs(tmp_path))[task], None) == [""]
