@@ -71,30 +71,35 @@ def _evolution_variants(by_label: dict, wanted: tuple[str, ...] | None) -> list[
 
 def _evolution_figures(grouped, out: Path, show, variants: tuple[str, ...] | None = None) -> list[str]:
     """For maze tasks, the dataset-evolution figure of the first seed of active and finetune."""
+    md, offline_xy = [], {}  # offline (x, y) per dataset, loaded once for all its figures
+    for task_name, by_label in sorted(grouped.items()):
+        for variant in _evolution_variants(by_label, variants):
+            for name in ("active", "finetune"):
+                runs = next((rs for rs in by_label.values()
+                             if rs[0].name == name and rs[0].variant == variant), None)
+                if runs is not None:
+                    md += _evolution_figure(task_name, runs[0], out, show, offline_xy)
+    return md
+
+
+def _evolution_figure(task_name: str, record, out: Path, show, offline_xy: dict) -> list[str]:
+    """One run's dataset-evolution figure and its markdown; [] where it kept no positions."""
     from activerl.report.trajectories import dataset_evolution_figure
     from activerl.tasks import get_task
 
-    md = []
-    for task_name, by_label in sorted(grouped.items()):
-        labels = [f"{m}+{v}" if v else m for v in _evolution_variants(by_label, variants)
-                  for m in ("active", "finetune")]
-        for label in labels:
-            if label not in by_label:
-                continue
-            record = by_label[label][0]
-            run = RunDir(record.path)
-            n_epochs = len(record.metrics) - 1
-            try:
-                epochs = [run.load_positions(e) for e in range(1, n_epochs + 1)]
-            except FileNotFoundError:
-                continue  # not a maze run, or positions not kept
-            cfg = record.config
-            task = get_task(task_name, num_samples=cfg.get("num_samples"), seed=cfg.get("dataset_seed", 0))
-            offline_xy = task.offline_dataset(progress=False).observations[:, :2]
-            grids = [run.load_uncertainty_grid(e) for e in range(0, n_epochs + 1)]
-            name = f"evolution-{task_name}-{label.replace('+', '-')}.png"
-            dataset_evolution_figure(task, offline_xy, epochs, grids, list(show), out / name,
-                                     title=f"{task_name}: {label} (seed {record.seed})")
-            md += [f"### Dataset evolution: {task_name}, {label}", "", f"![evolution]({name})", ""]
-    return md
-
+    run = RunDir(record.path)
+    n_epochs = len(record.metrics) - 1
+    try:
+        epochs = [run.load_positions(e) for e in range(1, n_epochs + 1)]
+    except FileNotFoundError:
+        return []  # not a maze run, or positions not kept
+    cfg = record.config
+    task = get_task(task_name, num_samples=cfg.get("num_samples"), seed=cfg.get("dataset_seed", 0))
+    key = (task_name, cfg.get("num_samples"), cfg.get("dataset_seed", 0))
+    if key not in offline_xy:
+        offline_xy[key] = task.offline_dataset(progress=False).observations[:, :2]
+    grids = [run.load_uncertainty_grid(e) for e in range(0, n_epochs + 1)]
+    name = f"evolution-{task_name}-{record.label.replace('+', '-')}.png"
+    dataset_evolution_figure(task, offline_xy[key], epochs, grids, list(show), out / name,
+                             title=f"{task_name}: {record.label} (seed {record.seed})")
+    return [f"### Dataset evolution: {task_name}, {record.label}", "", f"![evolution]({name})", ""]
