@@ -110,7 +110,7 @@ def _export(cmd: Export) -> int:
             "sac_updates": int(state.step), "env_steps": None if step_line is None else step_line["step"],
             "training_wall_s": None if step_line is None else step_line["wall_s"],
             "training_eval_return": None if step_line is None else step_line["eval_return_mean"],
-            "training_segments": _segments(out),
+            "training_segments": _segments(out, None if step_line is None else step_line["step"]),
             "evaluation": {"episodes": cmd.eval_episodes, "seeds": "SeedSequence([seed, 3])",
                            "deterministic_mean": float(det.mean()), "deterministic_std": float(det.std()),
                            "sampled_mean": float(sampled.mean()), "sampled_std": float(sampled.std())}}
@@ -123,16 +123,19 @@ def _export(cmd: Export) -> int:
     return 0
 
 
-def _segments(out: Path) -> list | None:
-    """The XLA flags and jax version of each training start / resume, from the newest checkpoint
-    (runs from before they were recorded: None)."""
+def _segments(out: Path, env_steps: int | None) -> list | None:
+    """The XLA flags and jax version of each training start / resume that led to the exported
+    state (those begun before its `env_steps`), from the newest checkpoint; None for runs from
+    before they were recorded."""
     from activerl.files import read_json
 
     latest = out / "checkpoint" / "latest.json"
     if not latest.is_file():
         return None
-    driver = read_json(out / "checkpoint" / read_json(latest)["dir"] / "driver.json")
-    return driver.get("segments")
+    segments = read_json(out / "checkpoint" / read_json(latest)["dir"] / "driver.json").get("segments")
+    if segments is None or env_steps is None:
+        return segments
+    return [s for s in segments if s["step"] < env_steps]
 
 
 def main(argv: list[str]) -> int:
