@@ -51,6 +51,11 @@ VARIANTS = {
     # data of staying at the goal?). Finetune has no early stop, so its baseline is y25k's.
     "y25k-noterm": {"learner_steps_per_epoch": 25_000,
                     "agent_overrides": {"termination": "horizon", "max_trajectory_steps": None}},
+    # ... and active stopping on `known` only on steps without reward (termination
+    # "uncertainty-unrewarded", our extension; the 200-step cap kept): a trajectory that reaches
+    # the goal stays there up to the cap, where the paper's rule stops it once the goal is known.
+    "y25k-unrewarded": {"learner_steps_per_epoch": 25_000,
+                        "agent_overrides": {"termination": "uncertainty-unrewarded"}},
     # ... and the uncertainty model refit on uniform batches of all the agent's data, where the
     # presets draw half of each refit batch from the newest epoch (our choice; the paper is
     # silent): on maze2d-large-hard the presets' active alternates between the goal region and
@@ -59,7 +64,7 @@ VARIANTS = {
 }
 # The methods each variant runs (default: finetune and active).
 VARIANT_METHODS = {"y25k": ("finetune", "active", "rnd"), "y25k-noterm": ("active",),
-                   "y25k-recent0": ("active",)}
+                   "y25k-recent0": ("active",), "y25k-unrewarded": ("active",)}
 PARTS = {
     # (task, learner, method, variant)
     "main": [(t, learner, m, "") for t in MAIN_TASKS

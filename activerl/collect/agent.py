@@ -7,8 +7,8 @@ and whether to stop, and you tell it what happened.
     agent = ActiveAgent(AgentConfig(), learner, learner_state, model, model_state, buffer, seed=0)
     i = agent.propose_start(candidate_observations)     # I: index of the chosen candidate
     obs = candidate_observations[i]
-    steps = 0
-    while not agent.should_stop(obs, steps):            # beta
+    steps, reward = 0, 0.0
+    while not agent.should_stop(obs, steps, reward):    # beta
         action = agent.propose_action(obs)              # pi
         next_obs, reward, terminal = run_the_trial(action)
         agent.observe(obs, action, reward, next_obs, terminal, timeout=False)
@@ -183,14 +183,19 @@ class ActiveAgent:
             raise FloatingPointError(f"non-finite action {action} proposed in state {np.asarray(obs)}")
         return np.clip(action, self.action_low, self.action_high)
 
-    def should_stop(self, obs: np.ndarray, steps_taken: int) -> bool:
-        """beta: stop once the state is known, after at least `min_trajectory_steps` steps; also
-        at the per-trajectory cap. (Terminal states and the horizon are the caller's to see.)"""
+    def should_stop(self, obs: np.ndarray, steps_taken: int, reward: float = 0.0) -> bool:
+        """beta: stop once the state `obs` is known, after at least `min_trajectory_steps` steps;
+        also at the per-trajectory cap. `reward` is that of the step that reached `obs` (rule
+        "uncertainty-unrewarded" does not stop on a rewarding step). (Terminal states and the
+        horizon are the caller's to see.)"""
         self.last_state_uncertainty = float(self.state_uncertainties(np.asarray(obs)[None])[0])
         cap = self.config.max_trajectory_steps
         if cap is not None and steps_taken >= cap:
             return True
-        if self.config.termination == "horizon" or steps_taken < self.config.min_trajectory_steps:
+        rule = self.config.termination
+        if rule == "horizon" or steps_taken < self.config.min_trajectory_steps:
+            return False
+        if rule == "uncertainty-unrewarded" and reward > 0:
             return False
         return self.last_state_uncertainty < self.threshold
 

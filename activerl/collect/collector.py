@@ -116,7 +116,7 @@ class Collector:
                 explored += agent.last_action_explored
                 next_obs, reward, terminated, reason = self._step(obs, action, remaining)
                 steps, remaining, ret = steps + 1, remaining - 1, ret + reward
-                if reason is None and agent.should_stop(next_obs, steps):
+                if reason is None and agent.should_stop(next_obs, steps, reward):
                     reason = "cap" if cap is not None and steps >= cap else "known"
                 elif reason is None:
                     uncertainties.append(agent.last_state_uncertainty)

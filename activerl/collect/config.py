@@ -6,7 +6,7 @@ import dataclasses
 
 START_RULES = ("active", "random", "rho", "reach")
 EXPLORATION_RULES = ("uncertainty", "policy", "random")
-TERMINATION_RULES = ("uncertainty", "horizon")
+TERMINATION_RULES = ("uncertainty", "uncertainty-unrewarded", "horizon")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,7 +30,11 @@ class AgentConfig:
     # make candidates (stochastic actors sample their own distribution instead).
     noise_scale: float = 0.3
     # beta (termination): "uncertainty" stops a trajectory once its state is known
-    # (uncertainty below the threshold); "horizon" runs to the task horizon.
+    # (uncertainty below the threshold; the paper); "uncertainty-unrewarded" likewise, except
+    # on a step that earned reward (> 0), so a trajectory that reached a sparse reward stays
+    # there instead of stopping once the goal is familiar (our extension: the paper's rule
+    # leaves the learner few transitions of staying at the goal); "horizon" runs to the task
+    # horizon. With dense positive rewards "uncertainty-unrewarded" never stops on `known`.
     termination: str = "uncertainty"
     # The threshold is this percentile of the state uncertainties of the agent's own data
     # (offline data plus everything collected), recomputed after every refit.

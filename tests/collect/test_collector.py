@@ -87,6 +87,20 @@ def test_trajectory_stops_once_state_uncertainty_falls_below_threshold():
     assert t.timeouts[4] and not t.terminals[4]
 
 
+@pytest.mark.parametrize("termination, length", [("uncertainty", 2), ("uncertainty-unrewarded", 5)])
+def test_unrewarded_rule_does_not_stop_on_a_rewarding_step(termination, length):
+    # From x = 0.95 falling 0.1 per step, x < 0.8 (known) from step 2 on, but the reward
+    # (x > 0.5) lasts until step 5 (x = 0.45): only the paper's rule stops at step 2.
+    task = LineTask(pool=[0.95])
+    cfg = AgentConfig(start="active", epsilon=0.0, min_trajectory_steps=1, max_trajectory_steps=None,
+                      termination=termination)
+    agent = make_agent(task, cfg, learner=line_learner(drift=-1.0))
+    agent.threshold = 0.8
+    t, records = Collector(task, task.make_env(), agent).collect(50, 0)
+    assert records[0].stop_reason == "known" and records[0].length == length
+    assert t.rewards[length - 1] == (0.0 if termination == "uncertainty-unrewarded" else 1.0)
+
+
 def test_known_start_still_spends_min_steps():
     # Every state is below the threshold: each trajectory runs exactly min_trajectory_steps.
     task = LineTask(pool=[-0.9])
