@@ -33,6 +33,7 @@ class RunArgs:
     noise_scale: float | None = None  # override beta (candidate-action noise)
     threshold_percentile: float | None = None  # override the early-stop percentile
     max_trajectory_steps: int | None = None  # override the per-trajectory cap
+    termination: str | None = None  # override beta: uncertainty (paper), uncertainty-unrewarded, horizon
     reach_tolerance: float | None = None  # restricted: override the travel tolerance (maze: (x, y) units)
     reach_max_steps: int | None = None  # restricted: override the travel-step cap
     variant: str | None = None  # label runs that depart from the preset: dir `<learner>-<method>+<variant>`
@@ -42,8 +43,8 @@ class RunArgs:
 
 TOP_LEVEL = ("epochs", "steps_per_epoch", "offline_steps", "learner_steps_per_epoch", "model_fit_steps",
              "model_refit_steps", "eval_episodes", "num_samples", "learner_online_fraction", "variant")
-AGENT_LEVEL = ("epsilon", "noise_scale", "threshold_percentile", "max_trajectory_steps", "reach_tolerance",
-               "reach_max_steps")
+AGENT_LEVEL = ("epsilon", "noise_scale", "threshold_percentile", "max_trajectory_steps", "termination",
+               "reach_tolerance", "reach_max_steps")
 
 
 def configs_from_args(args: RunArgs) -> list:

@@ -15,6 +15,8 @@ def test_run_rejects_bad_settings_before_any_work(capsys, tmp_path):
     assert "unknown method 'telepathy'" in capsys.readouterr().err
     assert main(["run", "--task", "maze2d-medium-easy", "--epsilon", "2", "--runs-dir", str(tmp_path)]) == 2
     assert "epsilon" in capsys.readouterr().err
+    assert main(["run", "--task", "maze2d-medium-easy", "--termination", "never", "--runs-dir", str(tmp_path)]) == 2
+    assert "unknown termination 'never'" in capsys.readouterr().err
     assert main(["run", "--task", "maze2d-nowhere", "--runs-dir", str(tmp_path)]) == 2
     assert "unknown task" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
@@ -37,3 +39,10 @@ def test_command_help(command):
     with pytest.raises(SystemExit) as e:
         main([command, "--help"])
     assert e.value.code == 0
+
+
+def test_run_passes_the_termination_rule_to_the_agent():
+    from activerl.cli.run import RunArgs, configs_from_args
+
+    (config,) = configs_from_args(RunArgs(task="maze2d-medium-easy", termination="uncertainty-unrewarded"))
+    assert config.agent.termination == "uncertainty-unrewarded"
