@@ -38,7 +38,7 @@ def main(argv: list[str]) -> int:
     args = tyro.cli(DemoArgs, args=argv, prog="activerl demo")
     from rich.console import Console
 
-    from activerl.cli.run import summary_table
+    from activerl.cli.run import score_scale_name, summary_table
     from activerl.experiment.config import make_config
     from activerl.experiment.loop import run_experiment
     from activerl.experiment.progress import progress_for
@@ -69,7 +69,8 @@ def main(argv: list[str]) -> int:
         run = RunDir(run_path_for(runs_root, cfg))
         panels.append((cfg.method, [run.load_positions(e) for e in range(1, cfg.epochs + 1)]))
 
-    console.print(summary_table(f"{args.task}: normalised score (ours), seed {args.seed}", rows))
+    console.print(summary_table(f"{args.task}: normalised score ({score_scale_name(task)} reference returns), "
+                                f"seed {args.seed}", rows))
     figures = out / "figures"
     collected_trajectories_figure(task, offline.observations[:, :2], panels,
                                   figures / "collected-trajectories.png")

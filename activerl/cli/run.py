@@ -72,6 +72,11 @@ def summary_table(title: str, rows: list[tuple[str, list[dict]]]):
     return table
 
 
+def score_scale_name(task) -> str:
+    """Whose reference returns `score_mean` uses: locomotion tasks have only D4RL's."""
+    return "D4RL" if task.reference_returns == task.d4rl_reference_returns else "our"
+
+
 def main(argv: list[str]) -> int:
     args = tyro.cli(RunArgs, args=argv, prog="activerl run")
     try:
@@ -91,5 +96,8 @@ def main(argv: list[str]) -> int:
             metrics = run_experiment(cfg, args.runs_dir, resume=args.resume, progress=progress,
                                      tensorboard=args.tensorboard)
         rows.append((f"{cfg.run_name} seed {cfg.seed}", metrics))
-    Console().print(summary_table(f"{args.task}: normalised score (ours)", rows))
+    from activerl.tasks import get_task
+
+    scale = score_scale_name(get_task(args.task))
+    Console().print(summary_table(f"{args.task}: normalised score ({scale} reference returns)", rows))
     return 0

@@ -46,3 +46,11 @@ def test_run_passes_the_termination_rule_to_the_agent():
 
     (config,) = configs_from_args(RunArgs(task="maze2d-medium-easy", termination="uncertainty-unrewarded"))
     assert config.agent.termination == "uncertainty-unrewarded"
+
+
+def test_the_summary_names_whose_reference_returns_score_the_task():
+    from activerl.cli.run import score_scale_name
+    from activerl.tasks import get_task
+
+    assert score_scale_name(get_task("maze2d-medium-easy")) == "our"
+    assert score_scale_name(get_task("hopper-medium-30")) == "D4RL"
