@@ -69,8 +69,9 @@ def main(argv: list[str]) -> int:
         run = RunDir(run_path_for(runs_root, cfg))
         panels.append((cfg.method, [run.load_positions(e) for e in range(1, cfg.epochs + 1)]))
 
-    console.print(summary_table(f"{args.task}: normalised score ({score_scale_name(task)} reference returns), "
-                                f"seed {args.seed}", rows))
+    scale = score_scale_name(task)
+    console.print(summary_table(f"{args.task}: normalised score ({scale} reference returns), seed {args.seed}",
+                                rows))
     figures = out / "figures"
     collected_trajectories_figure(task, offline.observations[:, :2], panels,
                                   figures / "collected-trajectories.png")
