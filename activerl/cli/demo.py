@@ -70,8 +70,8 @@ def main(argv: list[str]) -> int:
         panels.append((cfg.method, [run.load_positions(e) for e in range(1, cfg.epochs + 1)]))
 
     scale = score_scale_name(task)
-    console.print(summary_table(f"{args.task}: normalised score ({scale} reference returns), seed {args.seed}",
-                                rows))
+    title = f"{args.task}: normalised score ({scale} reference returns), seed {args.seed}"
+    console.print(summary_table(title, rows))
     figures = out / "figures"
     collected_trajectories_figure(task, offline.observations[:, :2], panels,
                                   figures / "collected-trajectories.png")

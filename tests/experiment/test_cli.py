@@ -15,7 +15,8 @@ def test_run_rejects_bad_settings_before_any_work(capsys, tmp_path):
     assert "unknown method 'telepathy'" in capsys.readouterr().err
     assert main(["run", "--task", "maze2d-medium-easy", "--epsilon", "2", "--runs-dir", str(tmp_path)]) == 2
     assert "epsilon" in capsys.readouterr().err
-    assert main(["run", "--task", "maze2d-medium-easy", "--termination", "never", "--runs-dir", str(tmp_path)]) == 2
+    assert main(["run", "--task", "maze2d-medium-easy", "--termination", "never",
+                 "--runs-dir", str(tmp_path)]) == 2
     assert "unknown termination 'never'" in capsys.readouterr().err
     assert main(["run", "--task", "maze2d-nowhere", "--runs-dir", str(tmp_path)]) == 2
     assert "unknown task" in capsys.readouterr().err
