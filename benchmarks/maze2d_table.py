@@ -52,8 +52,8 @@ VARIANTS = {
     "y25k-noterm": {"learner_steps_per_epoch": 25_000,
                     "agent_overrides": {"termination": "horizon", "max_trajectory_steps": None}},
     # ... and active stopping on `known` only on steps without reward (termination
-    # "uncertainty-unrewarded", our extension; the 200-step cap kept): a trajectory that reaches
-    # the goal stays there up to the cap, where the paper's rule stops it once the goal is known.
+    # "uncertainty-unrewarded", our extension; the 200-step cap kept): a trajectory is not
+    # stopped while it is in the goal radius, where the paper's rule stops it once the goal is known.
     "y25k-unrewarded": {"learner_steps_per_epoch": 25_000,
                         "agent_overrides": {"termination": "uncertainty-unrewarded"}},
     # ... and the uncertainty model refit on uniform batches of all the agent's data, where the

@@ -31,9 +31,9 @@ class AgentConfig:
     noise_scale: float = 0.3
     # beta (termination): "uncertainty" stops a trajectory once its state is known
     # (uncertainty below the threshold; the paper); "uncertainty-unrewarded" likewise, except
-    # on a step that earned reward (> 0), so a trajectory that reached a sparse reward stays
-    # there instead of stopping once the goal is familiar (our extension: the paper's rule
-    # leaves the learner few transitions of staying at the goal); "horizon" runs to the task
+    # on a step that earned reward (> 0), so a trajectory is not stopped while it is at a
+    # sparse goal, however familiar (our extension: the paper's rule leaves the learner few
+    # transitions around the goal); "horizon" runs to the task
     # horizon. With dense positive rewards "uncertainty-unrewarded" never stops on `known`.
     termination: str = "uncertainty"
     # The threshold is this percentile of the state uncertainties of the agent's own data
