@@ -28,15 +28,22 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
           "*% fewer* = how many fewer online steps the method needs to first reach finetune's best "
           "seed-mean score (online-td3's for the online-* methods; the paper's last column; '-' = never, "
           "or undefined). *epoch 0* = the offline policy (a random one for online-*).", ""]
+    # A task scored with D4RL's reference returns (locomotion) has one scale: its tables go in the
+    # "ours" section, with the paper's column, and are not repeated in the D4RL one.
+    one_scale = {t for t, by in grouped.items() if _scales_agree(by)}
     for key, scale, ylabel in SCALES:
         have = {t: {lb: rs for lb, rs in by.items() if all(m.get(key) is not None for m in rs[0].metrics)}
-                for t, by in grouped.items()}
+                for t, by in grouped.items() if scale == "ours" or t not in one_scale}
         have = {t: by for t, by in have.items() if by}
         if not have:
             continue
         md += [f"## Scores on the {scale} scale", ""]
+        if scale == "ours" and one_scale & set(have):
+            md += [f"{', '.join(sorted(one_scale & set(have)))}: our reference returns are D4RL's, "
+                   "so the two scales agree and these tables carry the paper's column.", ""]
         for task in sorted(have):
-            md += [f"### {task}", "", task_table(task, have[task], key, with_paper=(scale == "d4rl")), ""]
+            with_paper = scale == "d4rl" or task in one_scale
+            md += [f"### {task}", "", task_table(task, have[task], key, with_paper=with_paper), ""]
         if scale == "ours":
             for task in sorted(have):
                 goals = goal_table(have[task])
@@ -57,6 +64,12 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
     path = out / "report.md"
     atomic_write_text(path, "\n".join(md) + "\n")
     return path
+
+
+def _scales_agree(by_label: dict) -> bool:
+    """Whether every evaluation of every run scores the same on both scales."""
+    return all(m.get("score_d4rl_mean") is not None and m["score_d4rl_mean"] == m.get("score_mean")
+               for runs in by_label.values() for r in runs for m in r.metrics)
 
 
 def _evolution_variants(by_label: dict, wanted: tuple[str, ...] | None) -> list[str]:

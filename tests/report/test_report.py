@@ -11,12 +11,14 @@ from activerl.report.stats import Curve, curve_from_runs, fewer_interactions, iq
 from activerl.report.tables import collection_table, goal_table, task_table
 
 
-def write_run(root, task, method, seed, scores, learner="td3bc", steps_per_epoch=5000, variant=""):
+def write_run(root, task, method, seed, scores, learner="td3bc", steps_per_epoch=5000, variant="",
+              d4rl_factor=0.5):
     d = root / task / (f"{learner}-{method}" + (f"+{variant}" if variant else "")) / f"seed{seed}"
     d.mkdir(parents=True)
     (d / "config.json").write_text(json.dumps({"task": task, "learner": learner, "method": method,
                                                "seed": seed, "variant": variant}))
-    lines = [{"epoch": e, "env_steps": e * steps_per_epoch, "score_mean": s, "score_d4rl_mean": s / 2}
+    lines = [{"epoch": e, "env_steps": e * steps_per_epoch, "score_mean": s,
+              "score_d4rl_mean": s * d4rl_factor}
              for e, s in enumerate(scores)]
     (d / "metrics.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
     return d
@@ -80,6 +82,20 @@ def test_tables_and_report_from_run_dirs(tmp_path):
     assert "maze2d-large-hard" in text and "66.7" in text
     assert (path.parent / "learning-curves-ours.png").stat().st_size > 1000
     assert (path.parent / "learning-curves-d4rl.png").is_file()
+
+
+def test_a_task_scored_on_d4rl_returns_is_reported_once_with_the_paper_column(tmp_path):
+    for method, scores in (("finetune", [60, 80, 90]), ("active", [60, 95, 97])):
+        write_run(tmp_path, "hopper-medium-30", method, 0, scores, d4rl_factor=1.0)
+        write_run(tmp_path, "maze2d-large-hard", method, 0, scores)
+    text = build_report(tmp_path).read_text()
+    ours, d4rl = text.split("## Scores on the d4rl scale")
+    assert "### hopper-medium-30" in ours and "### hopper-medium-30" not in d4rl
+    assert "### maze2d-large-hard" in ours and "### maze2d-large-hard" in d4rl
+    hopper_table = ours.split("### hopper-medium-30")[1].split("###")[0]
+    assert "paper (D4RL scale)" in hopper_table and "| 96.7 |" in hopper_table  # the paper's active
+    maze_table = ours.split("### maze2d-large-hard")[1].split("###")[0]
+    assert "paper (D4RL scale)" not in maze_table
 
 
 def test_a_variant_is_its_own_row_and_compares_with_finetune_of_the_same_variant(tmp_path):
