@@ -17,10 +17,14 @@ def learning_curves_figure(curves_by_task: dict[str, dict[str, Curve]], path, yl
     """One panel per task; per method the seed mean with a band of one standard deviation."""
     tasks = sorted(curves_by_task)
     fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 3.8), squeeze=False)
+    offline_styles = ("--", ":", "-.")  # one per offline-only method (BC, TD3+BC, ...)
     for ax, task in zip(axes[0], tasks, strict=True):
+        n_offline = 0
         for label, c in curves_by_task[task].items():
             if len(c.env_steps) < 2:
-                ax.axhline(c.mean[0], linestyle="--", linewidth=1, label=f"{label}", color="0.4")
+                style = offline_styles[n_offline % len(offline_styles)]
+                ax.axhline(c.mean[0], linestyle=style, linewidth=1.2, label=f"{label}", color="0.35")
+                n_offline += 1
                 continue
             mean, std = c.scores.mean(0), c.scores.std(0)
             (line,) = ax.plot(c.env_steps, mean, marker="o", markersize=3,
