@@ -14,8 +14,10 @@ steps per run (50k online steps), and compute is cut: 100k offline TD3+BC / BC s
 1M, Y = 5,000 learner steps per epoch instead of 25,000, 10k / 2k uncertainty-model fit / refit
 steps, and 10 evaluation episodes per epoch (`LOCOMOTION_OVERRIDES`; the paper does not say how
 many it used). Scores are normalised with D4RL's reference returns (these tasks have no others).
-On this 2-core machine an offline phase takes roughly 10-20 min and an epoch 2-4 min, so one
-task x method x seed is 30-60 min and the whole table (6 x 5 x 3) is days of CPU: run it in parts
+Measured on this 2-core machine (hopper-medium-30, single-threaded XLA, one run per core,
+benchmarks/RESULTS.md): the BC and TD3+BC offline phases ~10 min each, the uncertainty-model fit
+1.5 min, a finetune / rnd / active run of 10 epochs 9-11 min, so ~50 min per task and seed for
+all five methods and ~15 core-hours for the whole table (6 tasks x 3 seeds): run it in parts
 with `--tasks` / `--methods` / `--time-budget-min` (`activerl.experiment.sweep`: finished runs
 are skipped, unfinished ones resume from their last epoch checkpoint), and the offline phase is
 shared by every method of a task and seed. `--methods` takes bc, offline, finetune, rnd, active.
