@@ -3,6 +3,7 @@ medium, 30% of the trajectories) under a CPU protocol, in resumable parts.
 
     python benchmarks/locomotion_table.py --seeds 0 1 2 --dry-run      # list the runs
     python benchmarks/locomotion_table.py --seeds 0 1 2 --time-budget-min 120
+    python benchmarks/locomotion_table.py --seeds 1 --variants alpha1 --methods finetune
     activerl report benchmarks/runs/locomotion                        # tables + learning curves
 
 Methods (the paper's columns): BC (`bc` learner, offline), Offline (TD3+BC), Offline+FT
@@ -45,6 +46,15 @@ METHODS = (("bc", "bc", "offline"), ("offline", "td3bc", "offline"), ("finetune"
            ("rnd", "td3bc", "rnd"), ("active", "td3bc", "active"))
 # Changes to the `cpu` protocol for these tasks (see the module docstring).
 LOCOMOTION_OVERRIDES = {"eval_episodes": 10}
+# Departures from the protocol, for the fine-tuning methods only (`--variants`): name -> overrides.
+VARIANTS = {
+    # TD3+BC's alpha kept at 2.5 while fine-tuning (no 5x decay of the BC weight): is the decay
+    # what makes the fine-tuned hopper fall below its offline policy? Its offline phase is its own
+    # (the cached offline state carries the learner config).
+    "alpha1": {"learner_overrides": {"finetune_alpha_factor": 1.0}},
+    "y25k": {"learner_steps_per_epoch": 25_000},  # the paper's Y instead of the cpu protocol's 5000
+}
+ONLINE_METHODS = ("finetune", "rnd", "active")
 
 
 def missing_behavior_policy(task: str) -> str | None:
@@ -58,6 +68,8 @@ def missing_behavior_policy(task: str) -> str | None:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--variants", nargs="*", default=[""], choices=["", *VARIANTS],
+                   help="protocol variants of the fine-tuning methods ('' = the protocol)")
     add_sweep_arguments(p, runs_dir="benchmarks/runs/locomotion")
     args = p.parse_args()
     if len(args.seeds) < 3:
@@ -70,8 +82,10 @@ def main() -> int:
             print(f"skipping {task}: no behaviour policy at {missing} (activerl behavior train / export)")
     tasks = [t for t in tasks if missing_behavior_policy(t) is None]
     # Task-major, then seed: a seed's shared offline phase is trained once, early.
-    configs = [make_config(task, method, learner, seed, args.protocol, **LOCOMOTION_OVERRIDES)
+    configs = [make_config(task, method, learner, seed, args.protocol, variant=variant,
+                           **LOCOMOTION_OVERRIDES, **VARIANTS.get(variant, {}))
                for task in tasks for seed in args.seeds for column, learner, method in METHODS
+               for variant in args.variants if variant == "" or method in ONLINE_METHODS
                if args.methods is None or column in args.methods]
     run_sweep(configs, args.runs_dir, args.time_budget_min, args.dry_run, args.progress,
               log=lambda s: print(s, flush=True))
