@@ -17,7 +17,7 @@ steps, and 10 evaluation episodes per epoch (`LOCOMOTION_OVERRIDES`; the paper d
 many it used). Scores are normalised with D4RL's reference returns (these tasks have no others).
 Measured on this 2-core machine (hopper-medium-30, single-threaded XLA, one run per core,
 benchmarks/RESULTS.md): the BC and TD3+BC offline phases ~10 min each, the uncertainty-model fit
-1.5 min, a finetune / rnd / active run of 10 epochs 9-11 min, so ~50 min per task and seed for
+1.5 min, a finetune / rnd / active run of 10 epochs 8-12 min, so ~55 min per task and seed for
 all five methods and ~15 core-hours for the whole table (6 tasks x 3 seeds): run it in parts
 with `--tasks` / `--methods` / `--time-budget-min` (`activerl.experiment.sweep`: finished runs
 are skipped, unfinished ones resume from their last epoch checkpoint), and the offline phase is
