@@ -37,6 +37,7 @@ import sys
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from activerl.experiment.config import make_config  # noqa: E402
+from activerl.experiment.methods import get_method  # noqa: E402
 from activerl.experiment.sweep import add_sweep_arguments, run_sweep  # noqa: E402
 
 TASKS = tuple(f"{env}-{level}-30" for level in ("random", "medium")
@@ -54,7 +55,6 @@ VARIANTS = {
     "alpha1": {"learner_overrides": {"finetune_alpha_factor": 1.0}},
     "y25k": {"learner_steps_per_epoch": 25_000},  # the paper's Y instead of the cpu protocol's 5000
 }
-ONLINE_METHODS = ("finetune", "rnd", "active")
 
 
 def missing_behavior_policy(task: str) -> str | None:
@@ -85,7 +85,7 @@ def main() -> int:
     configs = [make_config(task, method, learner, seed, args.protocol, variant=variant,
                            **LOCOMOTION_OVERRIDES, **VARIANTS.get(variant, {}))
                for task in tasks for seed in args.seeds for column, learner, method in METHODS
-               for variant in args.variants if variant == "" or method in ONLINE_METHODS
+               for variant in args.variants if variant == "" or get_method(method).collects
                if args.methods is None or column in args.methods]
     run_sweep(configs, args.runs_dir, args.time_budget_min, args.dry_run, args.progress,
               log=lambda s: print(s, flush=True))
