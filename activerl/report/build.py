@@ -38,8 +38,9 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
         if not have:
             continue
         md += [f"## Scores on the {scale} scale", ""]
-        if scale == "ours" and one_scale & set(have):
-            md += [f"{', '.join(sorted(one_scale & set(have)))}: our reference returns are D4RL's, "
+        shown_once = sorted(one_scale & set(have)) if scale == "ours" else []
+        if shown_once:
+            md += [f"{', '.join(shown_once)}: our reference returns are D4RL's, "
                    "so the two scales agree and these tables carry the paper's column.", ""]
         for task in sorted(have):
             with_paper = scale == "d4rl" or task in one_scale
