@@ -28,7 +28,7 @@ import jax.numpy as jnp
 from activerl.datasets.replay_buffer import Batch, BufferArrays
 from activerl.datasets.transitions import DataSpec
 from activerl.uncertainty import training
-from activerl.uncertainty.metrics import check_metric, disagreement
+from activerl.uncertainty.metrics import disagreement
 from activerl.uncertainty.networks import (
     MLP,
     apply_per_member,
@@ -61,10 +61,7 @@ class DynamicsConfig:
     metric: str = "max"
 
     def __post_init__(self):
-        training.check_common_config(self)
-        check_metric(self.metric)
-        if self.num_members < 2:
-            raise ValueError(f"Expect `num_members` >= 2 for a disagreement, actually: {self.num_members}")
+        training.check_ensemble_config(self)
         if not self.hidden or any(w <= 0 for w in self.hidden):
             raise ValueError(f"Expect `hidden` to be positive widths, actually: {self.hidden}")
 

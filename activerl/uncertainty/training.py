@@ -23,6 +23,7 @@ import optax
 from activerl.datasets.replay_buffer import Batch, BufferArrays, sample_batch
 from activerl.datasets.transitions import DataSpec
 from activerl.files import atomic_write_bytes
+from activerl.uncertainty.metrics import check_metric
 from activerl.uncertainty.protocol import UncertaintyDef, register
 
 FORMAT_VERSION = 1
@@ -98,6 +99,14 @@ def check_common_config(config) -> None:
         raise ValueError(f"Expect `recent_fraction` in [0, 1], actually: {config.recent_fraction}")
     if config.lr <= 0:
         raise ValueError(f"Expect `lr` to be positive, actually: {config.lr}")
+
+
+def check_ensemble_config(config) -> None:
+    """`check_common_config` plus what the disagreement models (ensembles) share."""
+    check_common_config(config)
+    check_metric(config.metric)
+    if config.num_members < 2:
+        raise ValueError(f"Expect `num_members` >= 2 for a disagreement, actually: {config.num_members}")
 
 
 def check_scoring_inputs(spec: DataSpec, obs, actions=None) -> None:
