@@ -4,6 +4,7 @@ medium, 30% of the trajectories) under a CPU protocol, in resumable parts.
     python benchmarks/locomotion_table.py --seeds 0 1 2 --dry-run      # list the runs
     python benchmarks/locomotion_table.py --seeds 0 1 2 --time-budget-min 120
     python benchmarks/locomotion_table.py --seeds 1 --variants alpha1 --methods finetune
+    python benchmarks/locomotion_table.py --tasks walker2d-medium-30 --seeds 0 --variants ln
     activerl report benchmarks/runs/locomotion                        # tables + learning curves
 
 Methods (the paper's columns): BC (`bc` learner, offline), Offline (TD3+BC), Offline+FT
@@ -54,7 +55,13 @@ VARIANTS = {
     # (the cached offline state carries the learner config).
     "alpha1": {"learner_overrides": {"finetune_alpha_factor": 1.0}},
     "y25k": {"learner_steps_per_epoch": 25_000},  # the paper's Y instead of the cpu protocol's 5000
+    # TD3+BC's critics with LayerNorm: plain TD3+BC's Q diverges on our walker2d-medium data
+    # (benchmarks/RESULTS.md). It changes the offline phase, so it applies to the Offline
+    # (TD3+BC) column too; BC has no critic and keeps the protocol's run.
+    "ln": {"learner_overrides": {"critic_layer_norm": True}},
 }
+# Variants that change the offline TD3+BC phase as well as fine-tuning.
+OFFLINE_VARIANTS = {"ln"}
 
 
 def missing_behavior_policy(task: str) -> str | None:
@@ -86,6 +93,7 @@ def main() -> int:
                            **LOCOMOTION_OVERRIDES, **VARIANTS.get(variant, {}))
                for task in tasks for seed in args.seeds for column, learner, method in METHODS
                for variant in args.variants if variant == "" or get_method(method).collects
+               or (variant in OFFLINE_VARIANTS and learner == "td3bc")
                if args.methods is None or column in args.methods]
     run_sweep(configs, args.runs_dir, args.time_budget_min, args.dry_run, args.progress,
               log=lambda s: print(s, flush=True))

@@ -23,7 +23,7 @@ VARIANT_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._=-]*")
 # Fields added to a nested config after offline phases had been cached under hashes of it:
 # (class name, field). `key_dict` leaves such a field out while it holds its default, so every
 # config that existed before the field keeps its cache key (its offline phase is still found).
-FIELDS_ADDED_LATER = frozenset({("TD3BCConfig", "bc_weight")})
+FIELDS_ADDED_LATER = frozenset({("TD3BCConfig", "bc_weight"), ("TD3BCConfig", "critic_layer_norm")})
 
 
 def key_dict(value):

@@ -47,11 +47,15 @@ def env_actions(spec: DataSpec, unit: jax.Array) -> jax.Array:
 class MLP(nn.Module):
     hidden_dims: Sequence[int]
     out_dim: int
+    # LayerNorm after each hidden Dense, before the ReLU (as RLPD's and ReBRAC's critics): it
+    # bounds the features, and so how far the critic can extrapolate to unseen actions
+    layer_norm: bool = False
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         for h in self.hidden_dims:
-            x = nn.relu(nn.Dense(h)(x))
+            x = nn.Dense(h)(x)
+            x = nn.relu(nn.LayerNorm()(x) if self.layer_norm else x)
         return nn.Dense(self.out_dim)(x)
 
 
@@ -59,10 +63,11 @@ class Critic(nn.Module):
     """Q(s, a) -> [...] (the trailing unit axis dropped)."""
 
     hidden_dims: Sequence[int]
+    layer_norm: bool = False
 
     @nn.compact
     def __call__(self, obs: jax.Array, actions: jax.Array) -> jax.Array:
-        return MLP(self.hidden_dims, 1)(jnp.concatenate([obs, actions], -1))[..., 0]
+        return MLP(self.hidden_dims, 1, self.layer_norm)(jnp.concatenate([obs, actions], -1))[..., 0]
 
 
 class ValueNet(nn.Module):
@@ -80,12 +85,13 @@ class CriticEnsemble(nn.Module):
 
     hidden_dims: Sequence[int]
     n: int = 2
+    layer_norm: bool = False
 
     @nn.compact
     def __call__(self, obs: jax.Array, actions: jax.Array) -> jax.Array:
         members = nn.vmap(Critic, variable_axes={"params": 0}, split_rngs={"params": True},
                           in_axes=None, out_axes=0, axis_size=self.n)
-        return members(self.hidden_dims)(obs, actions)  # [E, ...]
+        return members(self.hidden_dims, self.layer_norm)(obs, actions)  # [E, ...]
 
 
 # --- Policy heads ---

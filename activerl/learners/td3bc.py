@@ -78,6 +78,10 @@ class TD3BCConfig:
     critic_lr: float = 3e-4
     # --- Networks and data ---
     hidden_dims: tuple[int, ...] = (256, 256)
+    # LayerNorm in the critics' hidden layers (not in TD3+BC; RLPD / ReBRAC use it): on our
+    # walker2d-medium data plain TD3+BC's Q grows past any achievable return from ~50k offline
+    # updates on (benchmarks/RESULTS.md); with it Q settles at the data's discounted return
+    critic_layer_norm: bool = False
     batch_size: int = 256
     # standardise observations with the offline statistics (TD3+BC's state normalisation)
     normalize_obs: bool = True
@@ -110,7 +114,7 @@ def _actor(config: TD3BCConfig, spec: DataSpec) -> DeterministicActor:
 
 
 def _critic(config: TD3BCConfig) -> CriticEnsemble:
-    return CriticEnsemble(config.hidden_dims, n=2)
+    return CriticEnsemble(config.hidden_dims, n=2, layer_norm=config.critic_layer_norm)
 
 
 @functools.partial(jax.jit, static_argnames=("spec", "config"))

@@ -109,7 +109,8 @@ def test_configs_that_make_no_sense_are_rejected(method, kw, match):
 
 
 def test_offline_keys_of_existing_configs_are_unchanged():
-    """Keys computed before `TD3BCConfig.bc_weight` existed: cached offline phases stay found."""
+    """Keys computed before `TD3BCConfig.bc_weight` and `critic_layer_norm` existed: cached
+    offline phases stay found."""
     from activerl.experiment.loop import reach_configs
     from activerl.tasks import get_task
 
@@ -120,7 +121,9 @@ def test_offline_keys_of_existing_configs_are_unchanged():
     # a config.json written before the field existed loads with the default and the same key
     old = cfg.to_dict()
     del old["learner_config"]["params"]["bc_weight"]
+    del old["learner_config"]["params"]["critic_layer_norm"]
     assert ExperimentConfig.from_dict(old) == cfg
-    other = make_config("maze2d-medium-easy", "active", "td3bc", seed=0, protocol="cpu",
-                        learner_overrides={"bc_weight": 0.5})
-    assert other.offline_key("learner") != cfg.offline_key("learner")
+    for change in ({"bc_weight": 0.5}, {"critic_layer_norm": True}):
+        other = make_config("maze2d-medium-easy", "active", "td3bc", seed=0, protocol="cpu",
+                            learner_overrides=change)
+        assert other.offline_key("learner") != cfg.offline_key("learner")

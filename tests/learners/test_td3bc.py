@@ -126,3 +126,28 @@ def test_bc_weight_zero_leaves_only_the_q_term():
 def test_negative_bc_weight_is_rejected():
     with pytest.raises(ValueError, match="bc_weight"):
         TD3BCConfig(bc_weight=-0.5)
+
+
+def test_critic_layer_norm_bounds_the_critic_against_input_scale():
+    t = make_dataset()
+    spec, buffer = make_problem(t)
+    plain = td3bc.init(jax.random.PRNGKey(0), spec, tiny_config("td3bc"))
+    normed = td3bc.init(jax.random.PRNGKey(0), spec, tiny_config("td3bc", critic_layer_norm=True))
+    # the default keeps the parameter tree of every checkpoint written before the option
+    def layer_norm_leaves(params):
+        return [x for path, x in jax.tree_util.tree_leaves_with_path(params) if "LayerNorm" in str(path)]
+
+    assert not layer_norm_leaves(plain.critic)
+    # scale and bias of 2 hidden layers, each with the member axis first
+    assert len(layer_norm_leaves(normed.critic)) == 4
+    assert all(x.shape[0] == 2 for x in layer_norm_leaves(normed.critic))
+    obs, act = jnp.asarray(t.observations[:64]), jnp.asarray(t.actions[:64])
+
+    def q(state, scale):
+        return np.asarray(td3bc._critic(state.config).apply(state.critic, scale * obs, act))
+
+    # far outside the data, a plain ReLU critic grows with its input; a LayerNorm one cannot
+    assert np.abs(q(plain, 1000.0)).max() > 100 * np.abs(q(plain, 1.0)).max()
+    assert np.abs(q(normed, 1000.0)).max() < 2 * np.abs(q(normed, 1.0)).max() + 1.0
+    state, metrics = td3bc.train(normed, buffer, 20, jax.random.PRNGKey(1))
+    assert np.isfinite(np.asarray(metrics["critic/loss"])).all()
