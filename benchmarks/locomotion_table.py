@@ -48,7 +48,8 @@ METHODS = (("bc", "bc", "offline"), ("offline", "td3bc", "offline"), ("finetune"
            ("rnd", "td3bc", "rnd"), ("active", "td3bc", "active"))
 # Changes to the `cpu` protocol for these tasks (see the module docstring).
 LOCOMOTION_OVERRIDES = {"eval_episodes": 10}
-# Departures from the protocol, for the fine-tuning methods only (`--variants`): name -> overrides.
+# Departures from the protocol (`--variants`): name -> overrides. A variant runs the fine-tuning
+# methods, and also the Offline (TD3+BC) column if it is in OFFLINE_VARIANTS.
 VARIANTS = {
     # TD3+BC's alpha kept at 2.5 while fine-tuning (no 5x decay of the BC weight): is the decay
     # what makes the fine-tuned hopper fall below its offline policy? Its offline phase is its own
@@ -76,7 +77,8 @@ def missing_behavior_policy(task: str) -> str | None:
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--variants", nargs="*", default=[""], choices=["", *VARIANTS],
-                   help="protocol variants of the fine-tuning methods ('' = the protocol)")
+                   help="protocol variants of the fine-tuning methods, and of the offline TD3+BC column "
+                        "for those in OFFLINE_VARIANTS ('' = the protocol)")
     add_sweep_arguments(p, runs_dir="benchmarks/runs/locomotion")
     args = p.parse_args()
     if len(args.seeds) < 3:

@@ -133,10 +133,11 @@ def test_critic_layer_norm_bounds_the_critic_against_input_scale():
     spec, buffer = make_problem(t)
     plain = td3bc.init(jax.random.PRNGKey(0), spec, tiny_config("td3bc"))
     normed = td3bc.init(jax.random.PRNGKey(0), spec, tiny_config("td3bc", critic_layer_norm=True))
-    # the default keeps the parameter tree of every checkpoint written before the option
+
     def layer_norm_leaves(params):
         return [x for path, x in jax.tree_util.tree_leaves_with_path(params) if "LayerNorm" in str(path)]
 
+    # the default keeps the parameter tree of every checkpoint written before the option
     assert not layer_norm_leaves(plain.critic)
     # scale and bias of 2 hidden layers, each with the member axis first
     assert len(layer_norm_leaves(normed.critic)) == 4
