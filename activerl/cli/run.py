@@ -36,6 +36,8 @@ class RunArgs:
     termination: str | None = None  # override beta: uncertainty (paper), uncertainty-unrewarded, horizon
     reach_tolerance: float | None = None  # restricted: override the travel tolerance (maze: (x, y) units)
     reach_max_steps: int | None = None  # restricted: override the travel-step cap
+    learner_set: tuple[str, ...] = ()  # learner config fields, FIELD=VALUE (e.g. critic_layer_norm=true)
+    model_set: tuple[str, ...] = ()  # uncertainty-model config fields, FIELD=VALUE (e.g. ensemble_size=3)
     variant: str | None = None  # label runs that depart from the preset: dir `<learner>-<method>+<variant>`
     progress: bool = True  # show a progress bar
     tensorboard: bool = False  # also write TensorBoard event files (needs the `tensorboard` extra)
@@ -47,14 +49,59 @@ AGENT_LEVEL = ("epsilon", "noise_scale", "threshold_percentile", "max_trajectory
                "reach_tolerance", "reach_max_steps")
 
 
+def _parse_value(raw: str, default, flag: str, name: str):
+    """`raw` as the type of the field's default; bools take true/false/1/0, integer tuples
+    (layer widths) comma-separated integers."""
+    if isinstance(default, bool):
+        if raw.lower() not in ("true", "false", "1", "0"):
+            raise ValueError(f"{flag} {name}: expect true or false, actually: {raw!r}")
+        return raw.lower() in ("true", "1")
+    if isinstance(default, (int, float, str)):
+        try:
+            return type(default)(raw)
+        except ValueError:
+            raise ValueError(f"{flag} {name}: expect {type(default).__name__}, actually: {raw!r}") from None
+    if isinstance(default, tuple) and all(isinstance(v, int) for v in default):
+        try:
+            return tuple(int(v) for v in raw.split(","))
+        except ValueError:
+            raise ValueError(f"{flag} {name}: expect integers separated by commas, "
+                             f"actually: {raw!r}") from None
+    raise ValueError(f"{flag} {name}: a {type(default).__name__} field cannot be set from the command line")
+
+
+def field_overrides(pairs: tuple[str, ...], config_cls, flag: str) -> dict:
+    """FIELD=VALUE strings -> {field: value}, typed by the config class's defaults; a clear error
+    names the flag and the field (with the fields there are) on any bad pair."""
+    fields = {f.name: f for f in dataclasses.fields(config_cls)}
+    out = {}
+    for pair in pairs:
+        name, sep, raw = pair.partition("=")
+        if not sep or not name:
+            raise ValueError(f"{flag}: expect FIELD=VALUE, actually: {pair!r}")
+        if name not in fields:
+            raise ValueError(f"{flag}: {config_cls.__name__} has no field {name!r}; it has {sorted(fields)}")
+        f = fields[name]
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        out[name] = _parse_value(raw, default, flag, name)
+    return out
+
+
 def configs_from_args(args: RunArgs) -> list:
     """Build and validate every seed's config before any work starts."""
     from activerl.experiment.config import make_config
+    from activerl.experiment.methods import get_method
+    from activerl.learners.protocol import get_learner
+    from activerl.uncertainty.protocol import get_uncertainty_model
 
     overrides = {k: getattr(args, k) for k in TOP_LEVEL if getattr(args, k) is not None}
     agent = {k: getattr(args, k) for k in AGENT_LEVEL if getattr(args, k) is not None}
-    return [make_config(args.task, args.method, args.learner, seed, args.protocol,
-                        agent_overrides=agent, **overrides) for seed in args.seeds]
+    learner_set = field_overrides(args.learner_set, get_learner(args.learner).config_cls, "--learner-set")
+    model_cls = get_uncertainty_model(get_method(args.method).model).config_cls
+    model_set = field_overrides(args.model_set, model_cls, "--model-set")
+    return [make_config(args.task, args.method, args.learner, seed, args.protocol, agent_overrides=agent,
+                        learner_overrides=learner_set, model_overrides=model_set, **overrides)
+            for seed in args.seeds]
 
 
 def summary_table(title: str, rows: list[tuple[str, list[dict]]]):

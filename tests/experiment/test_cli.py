@@ -55,3 +55,29 @@ def test_the_summary_names_whose_reference_returns_score_the_task():
 
     assert score_scale_name(get_task("maze2d-medium-easy")) == "our"
     assert score_scale_name(get_task("hopper-medium-30")) == "D4RL"
+
+
+def test_run_sets_learner_and_model_fields_by_name():
+    from activerl.cli.run import RunArgs, configs_from_args
+
+    learner_set = ("critic_layer_norm=true", "alpha=1", "hidden_dims=64,64")
+    (config,) = configs_from_args(RunArgs(task="maze2d-medium-easy", variant="ln", learner_set=learner_set,
+                                          model_set=("num_members=3",)))
+    assert config.learner_config.critic_layer_norm is True and config.learner_config.alpha == 1.0
+    assert config.learner_config.hidden_dims == (64, 64)
+    assert config.model_config.num_members == 3 and config.run_name.endswith("+ln")
+
+
+@pytest.mark.parametrize("pair, message", [
+    ("critic_layer_norm", "expect FIELD=VALUE"),
+    ("critic_layer_nrom=true", "has no field 'critic_layer_nrom'"),
+    ("critic_layer_norm=yes", "expect true or false, actually: 'yes'"),
+    ("alpha=big", "expect float, actually: 'big'"),
+    ("hidden_dims=wide", "expect integers separated by commas, actually: 'wide'"),
+])
+def test_run_rejects_a_bad_field_setting_by_name(capsys, tmp_path, pair, message):
+    argv = ["run", "--task", "maze2d-medium-easy", "--learner-set", pair, "--runs-dir", str(tmp_path)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "--learner-set" in err and message in err
+    assert not any(tmp_path.iterdir())
