@@ -7,6 +7,10 @@ medium, 30% of the trajectories) under a CPU protocol, in resumable parts.
     python benchmarks/locomotion_table.py --tasks walker2d-medium-30 --seeds 0 --variants ln
     activerl report benchmarks/runs/locomotion                        # tables + learning curves
 
+The table is run with `--variants ln` (TD3+BC with LayerNorm in its critics, for every TD3+BC
+column; BC keeps the protocol's run): plain TD3+BC's Q values diverge on our walker2d-medium data
+(benchmarks/RESULTS.md), and one learner serves the whole table. `--variants "" ln` runs both.
+
 Methods (the paper's columns): BC (`bc` learner, offline), Offline (TD3+BC), Offline+FT
 (`finetune`), Offline+RND (`rnd`) and Offline+AC (`active`), each for every seed.
 
@@ -65,6 +69,15 @@ VARIANTS = {
 OFFLINE_VARIANTS = {"ln"}
 
 
+def run_variant(variant: str, learner: str, method: str) -> str:
+    """The variant a column runs under when `variant` is asked for: the fine-tuning methods take
+    every variant, Offline (TD3+BC) those in OFFLINE_VARIANTS; the rest (BC, which no variant
+    changes) keep the protocol's run, so `--variants ln` alone runs a whole row of the table."""
+    if variant == "" or get_method(method).collects or (variant in OFFLINE_VARIANTS and learner == "td3bc"):
+        return variant
+    return ""
+
+
 def missing_behavior_policy(task: str) -> str | None:
     """The shipped policy a medium task needs, if it is missing."""
     from activerl.datasets.behavior_policy import shipped_policy_path
@@ -91,12 +104,12 @@ def main() -> int:
             print(f"skipping {task}: no behaviour policy at {missing} (activerl behavior train / export)")
     tasks = [t for t in tasks if missing_behavior_policy(t) is None]
     # Task-major, then seed: a seed's shared offline phase is trained once, early.
+    runs = dict.fromkeys((task, seed, column, learner, method, run_variant(variant, learner, method))
+                         for task in tasks for seed in args.seeds for column, learner, method in METHODS
+                         for variant in args.variants if args.methods is None or column in args.methods)
     configs = [make_config(task, method, learner, seed, args.protocol, variant=variant,
                            **LOCOMOTION_OVERRIDES, **VARIANTS.get(variant, {}))
-               for task in tasks for seed in args.seeds for column, learner, method in METHODS
-               for variant in args.variants if variant == "" or get_method(method).collects
-               or (variant in OFFLINE_VARIANTS and learner == "td3bc")
-               if args.methods is None or column in args.methods]
+               for task, seed, column, learner, method, variant in runs]
     run_sweep(configs, args.runs_dir, args.time_budget_min, args.dry_run, args.progress,
               log=lambda s: print(s, flush=True))
     return 0

@@ -1,0 +1,25 @@
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+
+@pytest.fixture(scope="module")
+def table():
+    path = Path(__file__).parents[2] / "benchmarks" / "locomotion_table.py"
+    spec = importlib.util.spec_from_file_location("locomotion_table", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("variant, learner, method, expected", [
+    ("ln", "bc", "offline", ""),            # BC has no critic: the protocol's run serves the row
+    ("ln", "td3bc", "offline", "ln"),       # LayerNorm changes the offline TD3+BC phase
+    ("ln", "td3bc", "active", "ln"),
+    ("alpha1", "td3bc", "offline", ""),     # a fine-tuning-only variant leaves Offline alone
+    ("alpha1", "td3bc", "finetune", "alpha1"),
+    ("", "td3bc", "rnd", ""),
+])
+def test_a_variant_runs_only_the_columns_it_changes(table, variant, learner, method, expected):
+    assert table.run_variant(variant, learner, method) == expected
