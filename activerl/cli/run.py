@@ -37,7 +37,7 @@ class RunArgs:
     reach_tolerance: float | None = None  # restricted: override the travel tolerance (maze: (x, y) units)
     reach_max_steps: int | None = None  # restricted: override the travel-step cap
     learner_set: tuple[str, ...] = ()  # learner config fields, FIELD=VALUE (e.g. critic_layer_norm=true)
-    model_set: tuple[str, ...] = ()  # uncertainty-model config fields, FIELD=VALUE (e.g. ensemble_size=3)
+    model_set: tuple[str, ...] = ()  # uncertainty-model config fields, FIELD=VALUE (e.g. num_members=3)
     variant: str | None = None  # label runs that depart from the preset: dir `<learner>-<method>+<variant>`
     progress: bool = True  # show a progress bar
     tensorboard: bool = False  # also write TensorBoard event files (needs the `tensorboard` extra)
