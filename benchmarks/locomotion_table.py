@@ -5,6 +5,7 @@ medium, 30% of the trajectories) under a CPU protocol, in resumable parts.
     python benchmarks/locomotion_table.py --seeds 0 1 2 --time-budget-min 120
     python benchmarks/locomotion_table.py --seeds 1 --variants alpha1 --methods finetune
     python benchmarks/locomotion_table.py --tasks walker2d-medium-30 --seeds 0 --variants ln
+    python benchmarks/locomotion_table.py --seeds 0 --variants ln-noterm --methods active
     activerl report benchmarks/runs/locomotion                        # tables + learning curves
 
 The table is run with `--variants ln` (TD3+BC with LayerNorm in its critics, for every TD3+BC
@@ -64,15 +65,26 @@ VARIANTS = {
     # (benchmarks/RESULTS.md). It changes the offline phase, so it applies to the Offline
     # (TD3+BC) column too; BC has no critic and keeps the protocol's run.
     "ln": {"learner_overrides": {"critic_layer_norm": True}},
+    # ... and the active agent without early termination (trajectories run to a terminal or the
+    # time limit): under `ln` its trajectories stop after ~40 steps once states are known, and
+    # halfcheetah, which never terminates, then gains nothing (benchmarks/RESULTS.md).
+    "ln-noterm": {"learner_overrides": {"critic_layer_norm": True},
+                  "agent_overrides": {"termination": "horizon", "max_trajectory_steps": None}},
 }
 # Variants that change the offline TD3+BC phase as well as fine-tuning.
 OFFLINE_VARIANTS = {"ln"}
+# Variants that change only some columns: name -> (the variant the row's other columns run
+# under, the columns it changes).
+PARTIAL_VARIANTS = {"ln-noterm": ("ln", ("active",))}
 
 
 def run_variant(variant: str, learner: str, method: str) -> str:
     """The variant a column runs under when `variant` is asked for: the fine-tuning methods take
     every variant, Offline (TD3+BC) those in OFFLINE_VARIANTS; the rest (BC, which no variant
     changes) keep the protocol's run, so `--variants ln` alone runs a whole row of the table."""
+    if variant in PARTIAL_VARIANTS:
+        base, methods = PARTIAL_VARIANTS[variant]
+        return variant if method in methods else run_variant(base, learner, method)
     if variant == "" or get_method(method).collects or (variant in OFFLINE_VARIANTS and learner == "td3bc"):
         return variant
     return ""

@@ -20,6 +20,10 @@ def table():
     ("alpha1", "td3bc", "offline", ""),     # a fine-tuning-only variant leaves Offline alone
     ("alpha1", "td3bc", "finetune", "alpha1"),
     ("", "td3bc", "rnd", ""),
+    ("ln-noterm", "td3bc", "active", "ln-noterm"),  # only the active column stops differently
+    ("ln-noterm", "td3bc", "finetune", "ln"),       # the rest of its row is the `ln` row
+    ("ln-noterm", "td3bc", "offline", "ln"),
+    ("ln-noterm", "bc", "offline", ""),
 ])
 def test_a_variant_runs_only_the_columns_it_changes(table, variant, learner, method, expected):
     assert table.run_variant(variant, learner, method) == expected
