@@ -65,12 +65,13 @@ VARIANTS = {
     # (benchmarks/RESULTS.md). It changes the offline phase, so it applies to the Offline
     # (TD3+BC) column too; BC has no critic and keeps the protocol's run.
     "ln": {"learner_overrides": {"critic_layer_norm": True}},
-    # ... and the active agent without early termination (trajectories run to a terminal or the
-    # time limit): under `ln` its trajectories stop after ~40 steps once states are known, and
-    # halfcheetah, which never terminates, then gains nothing (benchmarks/RESULTS.md).
-    "ln-noterm": {"learner_overrides": {"critic_layer_norm": True},
-                  "agent_overrides": {"termination": "horizon", "max_trajectory_steps": None}},
 }
+# `ln` and the active agent without early termination (trajectories run to a terminal or the
+# time limit): under `ln` its trajectories stop after ~40 steps once states are known, and
+# halfcheetah, which never terminates, then gains nothing (benchmarks/RESULTS.md). Built from
+# `ln` so that the two keep one learner config and share its cached offline phase.
+VARIANTS["ln-noterm"] = {**VARIANTS["ln"],
+                         "agent_overrides": {"termination": "horizon", "max_trajectory_steps": None}}
 # Variants that change the offline TD3+BC phase as well as fine-tuning.
 OFFLINE_VARIANTS = {"ln"}
 # Variants that change only some columns: name -> (the variant the row's other columns run
