@@ -42,6 +42,7 @@ import sys
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+from activerl.collect.config import NO_EARLY_STOP  # noqa: E402
 from activerl.experiment.config import make_config  # noqa: E402
 from activerl.experiment.methods import get_method  # noqa: E402
 from activerl.experiment.sweep import add_sweep_arguments, run_sweep  # noqa: E402
@@ -70,8 +71,7 @@ VARIANTS = {
 # time limit): under `ln` its trajectories stop after ~40 steps once states are known, and
 # halfcheetah, which never terminates, then gains nothing (benchmarks/RESULTS.md). Built from
 # `ln` so that the two keep one learner config and share its cached offline phase.
-VARIANTS["ln-noterm"] = {**VARIANTS["ln"],
-                         "agent_overrides": {"termination": "horizon", "max_trajectory_steps": None}}
+VARIANTS["ln-noterm"] = {**VARIANTS["ln"], "agent_overrides": NO_EARLY_STOP}
 # Variants that change the offline TD3+BC phase as well as fine-tuning.
 OFFLINE_VARIANTS = {"ln"}
 # Variants that change only some columns: name -> (the variant the row's other columns run

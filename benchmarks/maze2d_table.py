@@ -31,6 +31,7 @@ import sys
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+from activerl.collect.config import NO_EARLY_STOP  # noqa: E402
 from activerl.experiment.config import make_config  # noqa: E402
 from activerl.experiment.sweep import add_sweep_arguments, run_sweep  # noqa: E402
 
@@ -49,8 +50,7 @@ VARIANTS = {
     # ... and active without early termination: every trajectory runs to the task horizon (a
     # diagnostic, not the paper's method: does stopping on `known` starve the learner of the
     # data of staying at the goal?). Finetune has no early stop, so its baseline is y25k's.
-    "y25k-noterm": {"learner_steps_per_epoch": 25_000,
-                    "agent_overrides": {"termination": "horizon", "max_trajectory_steps": None}},
+    "y25k-noterm": {"learner_steps_per_epoch": 25_000, "agent_overrides": NO_EARLY_STOP},
     # ... and active stopping on `known` only on steps without reward (termination
     # "uncertainty-unrewarded", our extension; the 200-step cap kept): a trajectory is not
     # stopped while it is in the goal radius, where the paper's rule stops it once the goal is known.

@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+import types
 
 START_RULES = ("active", "random", "rho", "reach")
 EXPLORATION_RULES = ("uncertainty", "policy", "random")
 TERMINATION_RULES = ("uncertainty", "uncertainty-unrewarded", "horizon")
+# The agent overrides of a run without early stopping: every trajectory runs to a terminal or the
+# task's time limit (the baselines' rule; for the active agent a diagnostic, not the paper's method).
+NO_EARLY_STOP = types.MappingProxyType({"termination": "horizon", "max_trajectory_steps": None})
 
 
 @dataclasses.dataclass(frozen=True)

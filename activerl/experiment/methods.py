@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from activerl.collect.config import AgentConfig
+from activerl.collect.config import NO_EARLY_STOP, AgentConfig
 
 METRICS = ("max", "mean", "min", "var")
 # td3bc as TD3: no BC term; raw observations, as there are no offline statistics to standardise with.
@@ -67,7 +67,7 @@ class Method:
     def agent_overrides(self) -> dict:
         out = {"start": self.start, "exploration": self.exploration, "termination": self.termination}
         if self.termination == "horizon":
-            out["max_trajectory_steps"] = None  # the baselines have no early stop at all
+            out.update(NO_EARLY_STOP)  # the baselines have no early stop at all, nor a length cap
         return out
 
 
