@@ -59,6 +59,22 @@ def read_json(path: str | os.PathLike) -> Any:
         raise ValueError(f"{path} is not valid JSON: {e}") from e
 
 
+def read_jsonl(path: str | os.PathLike) -> list[Any]:
+    """The JSON values of a .jsonl file, one per non-empty line ([] if there is no file)."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    values = []
+    for i, line in enumerate(path.read_text().splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            values.append(json.loads(line))
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{path}: line {i} is not valid JSON: {e}") from e
+    return values
+
+
 def save_pytree(path: str | os.PathLike, tree: Any) -> None:
     """Serialise a pytree's arrays (msgpack). Static fields are not stored: rebuild a template."""
     host = jax.tree_util.tree_map(np.asarray, flax.serialization.to_state_dict(tree))

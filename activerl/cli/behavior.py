@@ -75,13 +75,12 @@ def _train(cmd: Train) -> int:
 
 
 def _export(cmd: Export) -> int:
-    import json
 
     import numpy as np
 
     from activerl.datasets.behavior_policy import BehaviorPolicy, shipped_policy_path
     from activerl.datasets.behavior_training import BehaviorTrainingConfig, evaluate_policy
-    from activerl.files import read_json
+    from activerl.files import read_json, read_jsonl
     from activerl.learners import checkpoint
 
     out = _run_dir(cmd.env, cmd.seed, cmd.out)
@@ -91,7 +90,7 @@ def _export(cmd: Export) -> int:
         raise FileNotFoundError(f"{state_path} is missing: the run in {out} has not "
                                 f"{'reached its target' if cmd.which == 'at_target' else 'evaluated yet'}")
     state = checkpoint.load(state_path)
-    log = [json.loads(ln) for ln in (out / "log.jsonl").read_text().splitlines() if ln]
+    log = read_jsonl(out / "log.jsonl")
     step_line = next((ln for ln in log if ln["updates"] == int(state.step)), None)
     driver = state_path.parent / "driver.json"
     if step_line is None and driver.is_file():  # a checkpoint between evaluations

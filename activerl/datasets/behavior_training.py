@@ -27,7 +27,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
-import os
 import shutil
 import time
 from collections.abc import Callable
@@ -42,6 +41,7 @@ from activerl.datasets.replay_buffer import BufferArrays, ReplayBuffer
 from activerl.datasets.transitions import DataSpec, Transitions
 from activerl.files import atomic_write_json, atomic_write_text, read_json
 from activerl.learners import checkpoint, sac
+from activerl.machine import machine_record
 from activerl.tasks.locomotion_env import HORIZON, LocomotionEnv, locomotion_spec
 
 # D4RL's medium levels (mean episode return of its medium policies), the default targets.
@@ -249,10 +249,10 @@ class BehaviorTrainer:
             self.print(f"{self.out}: already done ({d['done']}) at step {d['step']:,}")
             return d
         env, buf = self.env, self.buffer
-        # XLA's threading changes float summation order, so a resumed run continues bit for bit
-        # only under the same flags: every start and resume records them (export ships the list).
-        d.setdefault("segments", []).append({"step": d["step"], "xla_flags": os.environ.get("XLA_FLAGS", ""),
-                                             "jax": jax.__version__})
+        # XLA's threading and the CPU change float summation order, so a resumed run continues bit
+        # for bit only on the same machine and flags: every start and resume records them (export
+        # ships the list).
+        d.setdefault("segments", []).append({"step": d["step"], **machine_record()})
         t_start, wall0 = time.time(), d["wall_s"]
         policy = self.policy()
         obs, _ = env.reset(seed=_episode_seed(cfg.seed, d["episode"]))

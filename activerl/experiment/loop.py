@@ -45,11 +45,12 @@ from activerl.experiment.config import ExperimentConfig
 from activerl.experiment.evaluation import Episodes, evaluate_episodes
 from activerl.experiment.methods import get_method
 from activerl.experiment.progress import NullProgress
-from activerl.experiment.run_dir import RunDir, offline_path, run_path_for
+from activerl.experiment.run_dir import OFFLINE_MACHINE_FILE, RunDir, offline_path, run_path_for
 from activerl.files import atomic_write_json, read_json
 from activerl.learners.protocol import get_learner
 from activerl.learners.td3bc import TD3BCConfig
 from activerl.learners.training import mean_metrics
+from activerl.machine import machine_record
 from activerl.tasks import get_task
 from activerl.uncertainty.protocol import get_uncertainty_model
 
@@ -154,7 +155,8 @@ def offline_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataS
         evaluation = {**_scores(task, episodes), "learner_metrics": train_metrics,
                       "wall_train_s": train_time}
         learner.save(learner_state, ldir / "learner.msgpack")
-        atomic_write_json(ldir / "evaluation.json", evaluation)
+        atomic_write_json(ldir / OFFLINE_MACHINE_FILE, machine_record())
+        atomic_write_json(ldir / "evaluation.json", evaluation)  # last: it marks the phase complete
 
     mdir = offline_path(runs_root, cfg.task, "model", cfg.model, cfg.offline_key("model"))
     if (mdir / "model.msgpack").is_file():
@@ -167,6 +169,15 @@ def offline_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataS
                                           _key(cfg.seed, 0, _MODEL_FIT), cfg.train_chunk, progress)
         model.save(model_state, mdir / "model.msgpack")
     return learner_state, evaluation, model_state
+
+
+def _offline_learner_machine(cfg: ExperimentConfig, runs_root: Path, method) -> dict | None:
+    """What the cached offline learner was trained on (None: no offline phase, or one cached before
+    machines were recorded)."""
+    if not method.offline_data:
+        return None
+    ldir = offline_path(runs_root, cfg.task, "learner", cfg.learner, cfg.offline_key("learner"))
+    return read_json(ldir / OFFLINE_MACHINE_FILE) if (ldir / OFFLINE_MACHINE_FILE).is_file() else None
 
 
 def reach_configs(cfg: ExperimentConfig, task) -> tuple[GoalPolicyConfig, StartClusterConfig]:
@@ -312,6 +323,7 @@ def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = 
         run.write_metrics([{"epoch": 0, "env_steps": 0, **{k: v for k, v in offline_eval.items()
                                                           if not k.startswith("wall_")}}])
         _save_uncertainty_grid(run, 0, task, model, model_state)
+    run.record_start(start_epoch, machine_record(), _offline_learner_machine(cfg, runs_root, method))
     progress.status(epoch=start_epoch, env_steps=env_steps,
                     score=f"{run.read_metrics()[-1]['score_mean']:.1f}")
     if not method.collects:

@@ -3,6 +3,8 @@
     <runs>/<task>/<learner>-<method>[+<variant>]/seed<k>/
         config.json            everything needed to rerun
         metrics.jsonl          one line per epoch (epoch 0 = the offline policy)
+        machine.jsonl          one line per start or resume: its epoch, the machine and numeric
+                               stack (`activerl.machine`), and what the offline learner was trained on
         collected/epoch_XXX.json   per-trajectory records (start, why it stopped, uncertainties)
         collected/epoch_XXX.npz    the transitions collected that epoch
         collected/epoch_XXX_positions.npz     maze tasks: collected (x, y) and starts (small)
@@ -10,7 +12,7 @@
         checkpoint/LATEST      name of the newest complete checkpoint directory
         checkpoint/epoch_XXX/  learner, model, buffer, state.json
         figures/
-    <runs>/<task>/_offline/learner-<name>-<hash>/   offline learner + its evaluation
+    <runs>/<task>/_offline/learner-<name>-<hash>/   offline learner + its evaluation + machine.json
     <runs>/<task>/_offline/model-<name>-<hash>/     offline uncertainty model
 
 Every file is written atomically; a checkpoint counts only once LATEST names it.
@@ -27,7 +29,7 @@ import numpy as np
 
 from activerl.datasets.replay_buffer import ReplayBuffer
 from activerl.datasets.transitions import FIELDS, Transitions
-from activerl.files import atomic_write_json, atomic_write_text, atomic_write_with, read_json
+from activerl.files import atomic_write_json, atomic_write_text, atomic_write_with, read_json, read_jsonl
 
 
 def run_path(runs_root: str | Path, task: str, learner: str, method: str, seed: int,
@@ -58,11 +60,15 @@ def json_safe(obj):
     return obj
 
 
+OFFLINE_MACHINE_FILE = "machine.json"  # beside a cached offline learner: what trained it
+
+
 class RunDir:
     def __init__(self, root: str | Path):
         self.root = Path(root)
         self.config_path = self.root / "config.json"
         self.metrics_path = self.root / "metrics.jsonl"
+        self.machine_path = self.root / "machine.jsonl"
         self.collected_dir = self.root / "collected"
         self.checkpoint_dir = self.root / "checkpoint"
         self.figures_dir = self.root / "figures"
@@ -76,17 +82,7 @@ class RunDir:
 
     # --- metrics ---
     def read_metrics(self) -> list[dict]:
-        if not self.metrics_path.exists():
-            return []
-        lines = []
-        for i, line in enumerate(self.metrics_path.read_text().splitlines(), start=1):
-            if not line.strip():
-                continue
-            try:
-                lines.append(json.loads(line))
-            except json.JSONDecodeError as e:
-                raise ValueError(f"{self.metrics_path}: line {i} is not valid JSON: {e}") from e
-        return lines
+        return read_jsonl(self.metrics_path)
 
     def write_metrics(self, lines: list[dict]) -> None:
         atomic_write_text(self.metrics_path, "".join(json.dumps(json_safe(x)) + "\n" for x in lines))
@@ -97,6 +93,18 @@ class RunDir:
 
     def truncate_metrics(self, last_epoch: int) -> None:
         self.write_metrics([x for x in self.read_metrics() if x["epoch"] <= last_epoch])
+
+    # --- machines ---
+    def record_start(self, start_epoch: int, machine: dict, offline_learner_machine: dict | None) -> None:
+        """Append a line for this start (or resume) from `start_epoch`; `offline_learner_machine` is
+        None where the offline learner was cached before machines were recorded, or there is none."""
+        lines = [*self.read_machines(), {"start_epoch": start_epoch, "machine": machine,
+                                         "offline_learner_machine": offline_learner_machine}]
+        atomic_write_text(self.machine_path, "".join(json.dumps(json_safe(x)) + "\n" for x in lines))
+
+    def read_machines(self) -> list[dict]:
+        """The start lines (empty for a run made before machines were recorded)."""
+        return read_jsonl(self.machine_path)
 
     # --- collected data ---
     def save_collected(self, epoch: int, transitions: Transitions, records: list[dict]) -> None:
@@ -177,3 +185,4 @@ class RunDir:
         if not (d / "state.json").is_file():
             raise FileNotFoundError(f"{latest} names {d.name}, which is missing or incomplete")
         return d
+

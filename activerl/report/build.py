@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 from pathlib import Path
 
 from activerl.experiment.run_dir import RunDir
@@ -27,7 +28,8 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
           "mean of the last two epochs, *best* = best epoch (optimistic: chosen on the evaluation). "
           "*% fewer* = how many fewer online steps the method needs to first reach finetune's best "
           "seed-mean score (online-td3's for the online-* methods; the paper's last column; '-' = never, "
-          "or undefined). *epoch 0* = the offline policy (a random one for online-*).", ""]
+          "or undefined). *epoch 0* = the offline policy (a random one for online-*).", "",
+          machines_line(runs), ""]
     # A task scored with D4RL's reference returns (locomotion) has one scale: its tables go in the
     # "ours" section, with the paper's column, and are not repeated in the D4RL one.
     one_scale = {t for t, by in grouped.items() if _scales_agree(by)}
@@ -65,6 +67,18 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
     path = out / "report.md"
     atomic_write_text(path, "\n".join(md) + "\n")
     return path
+
+
+def machines_line(runs) -> str:
+    """Which CPUs the runs were computed on, from their machine.jsonl (XLA's floats depend on the
+    CPU, so a seed reproduces exactly only on the same kind of machine)."""
+    counts: collections.Counter = collections.Counter()
+    for r in runs:
+        starts = RunDir(r.path).read_machines()
+        cpus = sorted({line["machine"]["cpu"] for line in starts})
+        counts[" + ".join(cpus) if cpus else "not recorded (made before machine.jsonl existed)"] += 1
+    return "Machines (CPU of each run's starts, from machine.jsonl): " + "; ".join(
+        f"{cpu}: {n} run{'s' if n != 1 else ''}" for cpu, n in sorted(counts.items())) + "."
 
 
 def _scales_agree(by_label: dict) -> bool:

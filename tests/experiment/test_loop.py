@@ -52,6 +52,8 @@ def test_metrics_budget_and_files(straight):
         assert m["new_uncertainty_after_refit"] < m["new_uncertainty_before_refit"]
     run = RunDir(run_path(root, cfg.task, cfg.learner, cfg.method, cfg.seed))
     assert ExperimentConfig.from_dict(json.loads(run.config_path.read_text())) == cfg
+    [start] = run.read_machines()  # one start; the offline learner was trained by this process
+    assert start["start_epoch"] == 0 and start["machine"]["cpu"] == start["offline_learner_machine"]["cpu"]
     for epoch in (1, 2):
         t = run.load_collected(epoch)
         assert len(t) == cfg.steps_per_epoch
@@ -71,6 +73,7 @@ def test_resume_after_a_kill_mid_epoch_equals_an_uninterrupted_run(straight, tmp
     assert [m["epoch"] for m in run.read_metrics()] == [0, 1]
     resumed = run_experiment(cfg, tmp_path, resume=True)
     assert comparable(resumed) == comparable(expected)
+    assert [line["start_epoch"] for line in run.read_machines()] == [0, 1]  # the resume is recorded
     # no collected transition lost or duplicated: the buffer holds offline + exactly the budget
     from activerl.datasets.replay_buffer import ReplayBuffer
 

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from activerl.report.build import build_report
+from activerl.report.build import build_report, machines_line
 from activerl.report.runs import find_runs, group_runs
 from activerl.report.stats import Curve, curve_from_runs, fewer_interactions, iqm, iqm_with_ci, steps_to_reach
 from activerl.report.tables import collection_table, goal_table, task_table
@@ -199,3 +199,18 @@ def test_evolution_figures_pick_the_presets_else_the_paired_variants(tmp_path):
     write_run(tmp_path, task, "finetune", 0, [0, 1])
     write_run(tmp_path, task, "active", 0, [0, 1])
     assert _evolution_variants(group_runs(find_runs(tmp_path))[task], None) == [""]
+
+
+def test_machines_line_counts_the_cpus_runs_were_made_on(tmp_path):
+    def start(cpu, epoch=0):
+        line = {"start_epoch": epoch, "machine": {"cpu": cpu}, "offline_learner_machine": None}
+        return json.dumps(line) + "\n"
+
+    write_run(tmp_path, "maze2d-umaze", "finetune", 0, [0, 1])  # made before machine.jsonl existed
+    (write_run(tmp_path, "maze2d-umaze", "finetune", 1, [0, 1]) / "machine.jsonl").write_text(start("Xeon"))
+    (write_run(tmp_path, "maze2d-umaze", "active", 0, [0, 1]) / "machine.jsonl").write_text(start("Xeon"))
+    (write_run(tmp_path, "maze2d-umaze", "active", 1, [0, 1]) / "machine.jsonl").write_text(
+        start("Xeon") + start("EPYC", 1))  # resumed on another machine
+    line = machines_line(find_runs(tmp_path))
+    assert "EPYC + Xeon: 1 run;" in line and "Xeon: 2 runs" in line and "not recorded" in line
+    assert "Machines" in build_report(tmp_path).read_text()
