@@ -72,11 +72,16 @@ VARIANTS = {
 # halfcheetah, which never terminates, then gains nothing (benchmarks/RESULTS.md). Built from
 # `ln` so that the two keep one learner config and share its cached offline phase.
 VARIANTS["ln-noterm"] = {**VARIANTS["ln"], "agent_overrides": NO_EARLY_STOP}
+# `ln` and the uncertainty model refit on uniform batches of all the agent's data (the presets draw
+# half of each refit batch from the newest epoch): under `ln` the active agent's halfcheetah
+# collection alternates epoch by epoch between long low-reward and short high-reward trajectories
+# (benchmarks/RESULTS.md), as maze2d-large-hard's did.
+VARIANTS["ln-recent0"] = {**VARIANTS["ln"], "refit_recent_fraction": 0.0}
 # Variants that change the offline TD3+BC phase as well as fine-tuning.
 OFFLINE_VARIANTS = {"ln"}
 # Variants that change only some columns: name -> (the variant the row's other columns run
 # under, the columns it changes).
-PARTIAL_VARIANTS = {"ln-noterm": ("ln", ("active",))}
+PARTIAL_VARIANTS = {"ln-noterm": ("ln", ("active",)), "ln-recent0": ("ln", ("active",))}
 
 
 def run_variant(variant: str, learner: str, method: str) -> str:

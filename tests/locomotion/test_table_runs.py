@@ -24,6 +24,8 @@ def table():
     ("ln-noterm", "td3bc", "finetune", "ln"),       # the rest of its row is the `ln` row
     ("ln-noterm", "td3bc", "offline", "ln"),
     ("ln-noterm", "bc", "offline", ""),
+    ("ln-recent0", "td3bc", "active", "ln-recent0"),  # the active column refits on uniform batches
+    ("ln-recent0", "td3bc", "rnd", "ln"),
 ])
 def test_a_variant_runs_only_the_columns_it_changes(table, variant, learner, method, expected):
     assert table.run_variant(variant, learner, method) == expected
