@@ -185,4 +185,3 @@ class RunDir:
         if not (d / "state.json").is_file():
             raise FileNotFoundError(f"{latest} names {d.name}, which is missing or incomplete")
         return d
-
