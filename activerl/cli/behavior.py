@@ -75,7 +75,6 @@ def _train(cmd: Train) -> int:
 
 
 def _export(cmd: Export) -> int:
-
     import numpy as np
 
     from activerl.datasets.behavior_policy import BehaviorPolicy, shipped_policy_path

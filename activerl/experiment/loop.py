@@ -132,8 +132,9 @@ def scratch_phase(cfg: ExperimentConfig, task, spec: DataSpec, evaluate_now: boo
 
 def offline_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataSpec, runs_root: Path,
                   progress) -> tuple:
-    """Offline learner, its evaluation and the offline uncertainty model, from the shared cache or
-    trained now and cached."""
+    """Offline learner, its evaluation, the offline uncertainty model, and the machine record of
+    what trained the learner (None for a cache made before machines were recorded), from the
+    shared cache or trained now and cached."""
     learner, model = get_learner(cfg.learner), get_uncertainty_model(cfg.model)
     arrays = None
 
@@ -168,16 +169,9 @@ def offline_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataS
         model_state, _ = _train_in_chunks(model.fit, model_state, arrays, cfg.model_fit_steps,
                                           _key(cfg.seed, 0, _MODEL_FIT), cfg.train_chunk, progress)
         model.save(model_state, mdir / "model.msgpack")
-    return learner_state, evaluation, model_state
-
-
-def _offline_learner_machine(cfg: ExperimentConfig, runs_root: Path, method) -> dict | None:
-    """What the cached offline learner was trained on (None: no offline phase, or one cached before
-    machines were recorded)."""
-    if not method.offline_data:
-        return None
-    ldir = offline_path(runs_root, cfg.task, "learner", cfg.learner, cfg.offline_key("learner"))
-    return read_json(ldir / OFFLINE_MACHINE_FILE) if (ldir / OFFLINE_MACHINE_FILE).is_file() else None
+    machine_file = ldir / OFFLINE_MACHINE_FILE
+    learner_machine = read_json(machine_file) if machine_file.is_file() else None
+    return learner_state, evaluation, model_state, learner_machine
 
 
 def reach_configs(cfg: ExperimentConfig, task) -> tuple[GoalPolicyConfig, StartClusterConfig]:
@@ -304,11 +298,12 @@ def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = 
     spec = _spec_for(task, offline)
     checkpoint = run.latest_checkpoint() if resume else None
     if method.offline_data:
-        learner_state, offline_eval, model_state = offline_phase(cfg, task, offline, spec, runs_root,
-                                                                 progress)
+        learner_state, offline_eval, model_state, learner_machine = offline_phase(
+            cfg, task, offline, spec, runs_root, progress)
     else:
         learner_state, offline_eval, model_state = scratch_phase(cfg, task, spec, checkpoint is None,
                                                                  progress)
+        learner_machine = None  # no offline phase
 
     if checkpoint is not None:
         learner_state = learner.load(checkpoint / "learner.msgpack")
@@ -323,7 +318,7 @@ def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = 
         run.write_metrics([{"epoch": 0, "env_steps": 0, **{k: v for k, v in offline_eval.items()
                                                           if not k.startswith("wall_")}}])
         _save_uncertainty_grid(run, 0, task, model, model_state)
-    run.record_start(start_epoch, machine_record(), _offline_learner_machine(cfg, runs_root, method))
+    run.record_start(start_epoch, machine_record(), learner_machine)
     progress.status(epoch=start_epoch, env_steps=env_steps,
                     score=f"{run.read_metrics()[-1]['score_mean']:.1f}")
     if not method.collects:

@@ -85,7 +85,7 @@ class RunDir:
         return read_jsonl(self.metrics_path)
 
     def write_metrics(self, lines: list[dict]) -> None:
-        atomic_write_text(self.metrics_path, "".join(json.dumps(json_safe(x)) + "\n" for x in lines))
+        _write_jsonl(self.metrics_path, lines)
 
     def append_metrics(self, line: dict) -> None:
         # Rewritten whole (it is small), so a kill never leaves half a line behind.
@@ -100,7 +100,7 @@ class RunDir:
         None where the offline learner was cached before machines were recorded, or there is none."""
         lines = [*self.read_machines(), {"start_epoch": start_epoch, "machine": machine,
                                          "offline_learner_machine": offline_learner_machine}]
-        atomic_write_text(self.machine_path, "".join(json.dumps(json_safe(x)) + "\n" for x in lines))
+        _write_jsonl(self.machine_path, lines)
 
     def read_machines(self) -> list[dict]:
         """The start lines (empty for a run made before machines were recorded)."""
@@ -185,3 +185,8 @@ class RunDir:
         if not (d / "state.json").is_file():
             raise FileNotFoundError(f"{latest} names {d.name}, which is missing or incomplete")
         return d
+
+
+def _write_jsonl(path: Path, lines: list[dict]) -> None:
+    # Rewritten whole and atomically (these files are small), so a kill never leaves half a line.
+    atomic_write_text(path, "".join(json.dumps(json_safe(x)) + "\n" for x in lines))
