@@ -19,6 +19,9 @@ class ReportArgs:
     # protocol variants drawn in that figure ("" = the presets); default: the presets where a task
     # has them, else every variant with both an active and a finetune run
     evolution_variants: tuple[str, ...] | None = None
+    # glob patterns over task names (e.g. '*-medium-30'): each adds IQM tables over the tasks it
+    # matches, beside the one over all tasks (which holds only the methods run on every task)
+    iqm_tasks: tuple[str, ...] = ()
 
 
 def main(argv: list[str]) -> int:
@@ -27,7 +30,7 @@ def main(argv: list[str]) -> int:
 
     try:
         path = build_report(Path(args.runs_dir), Path(args.out) if args.out else None, args.evolution_epochs,
-                            args.evolution_variants)
+                            args.evolution_variants, args.iqm_tasks)
     except (FileNotFoundError, ValueError) as e:
         print(f"activerl report: {e}", file=sys.stderr)
         return 2

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import collections
+import fnmatch
 from pathlib import Path
 
 from activerl.experiment.run_dir import RunDir
@@ -17,9 +18,14 @@ SCALES = (("score_mean", "ours", "normalised score (our reference returns)"),
 
 
 def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4, 8, 16),
-                 evolution_variants: tuple[str, ...] | None = None) -> Path:
+                 evolution_variants: tuple[str, ...] | None = None, iqm_tasks: tuple[str, ...] = ()) -> Path:
+    """`iqm_tasks`: glob patterns over task names (e.g. "*-medium-30"); each adds IQM tables over
+    the tasks it matches, so a subset that is complete can be summarised before the rest is."""
     runs = find_runs(runs_dir)
     grouped = group_runs(runs)
+    unmatched = [p for p in iqm_tasks if not fnmatch.filter(grouped, p)]
+    if unmatched:
+        raise ValueError(f"iqm_tasks {unmatched} match no task under {runs_dir} (tasks: {', '.join(sorted(grouped))})")
     out = out or runs_dir / "report"
     out.mkdir(parents=True, exist_ok=True)
     md = [f"# activerl report: {runs_dir}", "",
@@ -58,6 +64,12 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
         if len(have) > 1:
             md += [f"### IQM over tasks ({scale} scale)", "", iqm_table(have, key, "final"), "",
                    iqm_table(have, key, "last-2"), ""]
+        for pattern in iqm_tasks:
+            subset = {t: by for t, by in have.items() if fnmatch.fnmatchcase(t, pattern)}
+            if subset:
+                md += [f"### IQM over the tasks matching `{pattern}` ({scale} scale: "
+                       f"{', '.join(sorted(subset))})", "", iqm_table(subset, key, "final"), "",
+                       iqm_table(subset, key, "last-2"), ""]
         curves = {t: {lb: curve_from_runs(rs, key) for lb, rs in by.items()} for t, by in have.items()}
         learning_curves_figure(curves, out / f"learning-curves-{scale}.png", ylabel)
         bar_figure(curves, out / f"final-scores-{scale}.png", ylabel)

@@ -214,3 +214,19 @@ def test_machines_line_counts_the_cpus_runs_were_made_on(tmp_path):
     line = machines_line(find_runs(tmp_path))
     assert "EPYC + Xeon: 1 run;" in line and "Xeon: 2 runs" in line and "not recorded" in line
     assert "Machines" in build_report(tmp_path).read_text()
+
+
+def test_iqm_over_a_chosen_subset_of_tasks(tmp_path):
+    for task in ("hopper-medium-30", "walker2d-medium-30", "hopper-random-30"):
+        write_run(tmp_path, task, "bc", 0, [10.0], learner="bc")
+        write_run(tmp_path, task, "offline", 0, [20.0])
+    for task in ("hopper-medium-30", "walker2d-medium-30"):  # active only on the medium tasks
+        write_run(tmp_path, task, "active", 0, [20.0, 50.0, 80.0])
+    text = build_report(tmp_path, iqm_tasks=("*-medium-30",)).read_text()
+    everywhere = text.split("### IQM over tasks (ours scale)")[1].split("###")[0]
+    assert "| offline |" in everywhere and "| active |" not in everywhere
+    medium = text.split("### IQM over the tasks matching `*-medium-30`")[1].split("###")[0]
+    assert "hopper-medium-30, walker2d-medium-30" in medium
+    assert "| active | 80.0 | [80.0, 80.0] | 2 |" in medium
+    with pytest.raises(ValueError, match=r"\*-expert-30"):
+        build_report(tmp_path, iqm_tasks=("*-expert-30",))
