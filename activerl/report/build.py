@@ -25,7 +25,8 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
     grouped = group_runs(runs)
     unmatched = [p for p in iqm_tasks if not fnmatch.filter(grouped, p)]
     if unmatched:
-        raise ValueError(f"iqm_tasks {unmatched} match no task under {runs_dir} (tasks: {', '.join(sorted(grouped))})")
+        raise ValueError(f"iqm_tasks {unmatched} match no task under {runs_dir} "
+                         f"(tasks: {', '.join(sorted(grouped))})")
     out = out or runs_dir / "report"
     out.mkdir(parents=True, exist_ok=True)
     md = [f"# activerl report: {runs_dir}", "",
