@@ -20,9 +20,9 @@ BASELINE = "finetune"
 ONLINE_BASELINE = "online-td3"  # the zero-dataset methods compare with online TD3, as in the paper
 
 
-def _ms(x: np.ndarray) -> str:
+def _ms(x: np.ndarray, digits: int = 1) -> str:
     x = np.asarray(x, np.float64)
-    return f"{np.nanmean(x):.1f} ± {np.nanstd(x):.1f}" if len(x) > 1 else f"{x[0]:.1f}"
+    return f"{np.nanmean(x):.{digits}f} ± {np.nanstd(x):.{digits}f}" if len(x) > 1 else f"{x[0]:.{digits}f}"
 
 
 def task_table(task: str, by_label: dict, key: str = "score_mean", with_paper: bool = True) -> str:
@@ -70,23 +70,30 @@ def goal_table(by_label: dict) -> str:
                       "|---|---|---|---|", *rows])
 
 
+PER_STEP = 4  # the reward-per-step field of _collection_summary: two decimals (maze: ~0.01-0.5)
+
+
 def collection_table(by_label: dict) -> str:
     """What each method's online data held, from the per-trajectory records (mean ± std over
     seeds): trajectories per epoch, their mean length, the share of them that earned any
-    reward, the reward collected over all epochs (maze: rewarding steps), and the first epoch
-    that collected any. Sparse-reward tasks learn from that reward, so a method that finds the
-    goal early but collects little reward there shows it here. '' when no run kept records."""
+    reward, the reward collected over all epochs (maze: rewarding steps) and per collected step
+    (dense-reward tasks: how good the visited states were, comparable across methods whose
+    trajectories differ in length), and the first epoch that collected any. Sparse-reward tasks
+    learn from that reward, so a method that finds the goal early but collects little reward
+    there shows it here. '' when no run kept records."""
     rows = []
     for label in _in_method_order(by_label):
         per_seed = [s for s in (_collection_summary(r) for r in by_label[label]) if s is not None]
         if not per_seed:
             continue
-        cols = np.array(per_seed, np.float64).T  # (5 fields, seeds)
-        rows.append(f"| {label} | {len(per_seed)} | " + " | ".join(_ms(c) for c in cols) + " |")
+        cols = np.array(per_seed, np.float64).T  # (6 fields, seeds)
+        cells = [_ms(c, digits=2 if field == PER_STEP else 1) for field, c in enumerate(cols)]
+        rows.append(f"| {label} | {len(per_seed)} | " + " | ".join(cells) + " |")
     if not rows:
         return ""
     return "\n".join(["| method | seeds | trajectories / epoch | mean length | with reward (%) | "
-                      "reward collected | first epoch with reward |", "|---|---|---|---|---|---|---|", *rows])
+                      "reward collected | reward per step | first epoch with reward |",
+                      "|---|---|---|---|---|---|---|---|", *rows])
 
 
 def _collection_summary(run: RunRecord) -> tuple[float, ...] | None:
@@ -101,7 +108,8 @@ def _collection_summary(run: RunRecord) -> tuple[float, ...] | None:
     lengths = np.concatenate([[t["length"] for t in ep] for ep in epochs])
     every = np.concatenate(returns)
     first = next((e + 1 for e, r in enumerate(returns) if (r > 0).any()), np.nan)
-    return (len(every) / n_epochs, lengths.mean(), 100 * (every > 0).mean(), every.sum(), first)
+    return (len(every) / n_epochs, lengths.mean(), 100 * (every > 0).mean(), every.sum(),
+            every.sum() / lengths.sum(), first)
 
 
 def iqm_table(grouped: dict, key: str = "score_mean", which: str = "final") -> str:

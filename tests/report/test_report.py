@@ -180,8 +180,9 @@ def test_collection_table_summarises_the_trajectory_records(tmp_path):
     by_label = group_runs(find_runs(tmp_path))[task]
     rows = [line.split(" | ") for line in collection_table(by_label).splitlines()[2:]]
     assert [r[0].strip("| ") for r in rows] == ["active"]
-    # 6 trajectories over 2 epochs, mean length 50, 2 of 6 rewarded, 15 reward, first in epoch 2
-    assert rows[0][1:] == ["1", "3.0", "50.0", "33.3", "15.0", "2.0 |"]
+    # 6 trajectories over 2 epochs, mean length 50, 2 of 6 rewarded, 15 reward (0.05 per step of
+    # the 300 collected), first in epoch 2
+    assert rows[0][1:] == ["1", "3.0", "50.0", "33.3", "15.0", "0.05", "2.0 |"]
     assert collection_table({"finetune": by_label["finetune"]}) == ""
     assert "what the collected data held" in build_report(tmp_path).read_text()
 
