@@ -23,7 +23,7 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
     the tasks it matches, so a subset that is complete can be summarised before the rest is."""
     runs = find_runs(runs_dir)
     grouped = group_runs(runs)
-    unmatched = [p for p in iqm_tasks if not fnmatch.filter(grouped, p)]
+    unmatched = [p for p in iqm_tasks if not any(fnmatch.fnmatchcase(t, p) for t in grouped)]
     if unmatched:
         raise ValueError(f"iqm_tasks {unmatched} match no task under {runs_dir} "
                          f"(tasks: {', '.join(sorted(grouped))})")

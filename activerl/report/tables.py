@@ -70,7 +70,10 @@ def goal_table(by_label: dict) -> str:
                       "|---|---|---|---|", *rows])
 
 
-PER_STEP = 4  # the reward-per-step field of _collection_summary: two decimals (maze: ~0.01-0.5)
+# The columns of collection_table, in _collection_summary's order, with their decimals (reward
+# per step needs two: it is about 1 on the locomotion tasks).
+_COLLECTION_COLUMNS = (("trajectories / epoch", 1), ("mean length", 1), ("with reward (%)", 1),
+                       ("reward collected", 1), ("reward per step", 2), ("first epoch with reward", 1))
 
 
 def collection_table(by_label: dict) -> str:
@@ -86,14 +89,14 @@ def collection_table(by_label: dict) -> str:
         per_seed = [s for s in (_collection_summary(r) for r in by_label[label]) if s is not None]
         if not per_seed:
             continue
-        cols = np.array(per_seed, np.float64).T  # (6 fields, seeds)
-        cells = [_ms(c, digits=2 if field == PER_STEP else 1) for field, c in enumerate(cols)]
+        cols = np.array(per_seed, np.float64).T  # (fields, seeds)
+        cells = [_ms(c, digits) for (_, digits), c in zip(_COLLECTION_COLUMNS, cols, strict=True)]
         rows.append(f"| {label} | {len(per_seed)} | " + " | ".join(cells) + " |")
     if not rows:
         return ""
-    return "\n".join(["| method | seeds | trajectories / epoch | mean length | with reward (%) | "
-                      "reward collected | reward per step | first epoch with reward |",
-                      "|---|---|---|---|---|---|---|---|", *rows])
+    names = [name for name, _ in _COLLECTION_COLUMNS]
+    return "\n".join(["| " + " | ".join(["method", "seeds", *names]) + " |",
+                      "|" + "---|" * (2 + len(names)), *rows])
 
 
 def _collection_summary(run: RunRecord) -> tuple[float, ...] | None:
