@@ -11,7 +11,7 @@ from activerl.files import atomic_write_text
 from activerl.report.curves import bar_figure, learning_curves_figure
 from activerl.report.runs import find_runs, group_runs
 from activerl.report.stats import curve_from_runs
-from activerl.report.tables import collection_table, goal_table, iqm_table, task_table
+from activerl.report.tables import collection_table, epoch_table, goal_table, iqm_table, task_table
 
 SCALES = (("score_mean", "ours", "normalised score (our reference returns)"),
           ("score_d4rl_mean", "d4rl", "normalised score (D4RL reference returns)"))
@@ -76,6 +76,12 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
         bar_figure(curves, out / f"final-scores-{scale}.png", ylabel)
         md += [f"![learning curves]({f'learning-curves-{scale}.png'})", "",
                f"![final scores]({f'final-scores-{scale}.png'})", ""]
+    epochs = {task: epoch_table(by_label) for task, by_label in sorted(grouped.items())}
+    if any(epochs.values()):
+        md += ["## Score at every epoch, run by run (ours scale)", ""]
+        for task, table in epochs.items():
+            if table:
+                md += [f"### {task}: score at every epoch", "", table, ""]
     md += _evolution_figures(grouped, out, evolution_epochs, evolution_variants)
     path = out / "report.md"
     atomic_write_text(path, "\n".join(md) + "\n")

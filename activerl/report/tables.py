@@ -115,6 +115,26 @@ def _collection_summary(run: RunRecord) -> tuple[float, ...] | None:
             every.sum() / lengths.sum(), first)
 
 
+def epoch_table(by_label: dict, key: str = "score_mean") -> str:
+    """One row per run (method, seed): its score at every evaluation, epoch 0 (the offline
+    policy) first, for the runs that collected (offline-only runs have one score, in the task
+    table). The final / last-2 / best columns summarise these curves over seeds; this shows the
+    swings themselves, seed by seed, for finding what a swinging epoch collected. '' if none."""
+    runs = [r for label in _in_method_order(by_label) for r in by_label[label] if len(r.metrics) > 1]
+    if not runs:
+        return ""
+    n_epochs = max(int(m["epoch"]) for r in runs for m in r.metrics) + 1
+    lines = ["| " + " | ".join(["method", "seed", *(str(e) for e in range(n_epochs))]) + " |",
+             "|" + "---|" * (2 + n_epochs)]
+    for r in runs:
+        cells = [""] * n_epochs  # a run with fewer epochs (or one still running) leaves blanks
+        for m in r.metrics:
+            if m.get(key) is not None:
+                cells[int(m["epoch"])] = f"{m[key]:.1f}"
+        lines.append(f"| {r.label} | {r.seed} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def iqm_table(grouped: dict, key: str = "score_mean", which: str = "final") -> str:
     """Per method present on every task: IQM over tasks x seeds with a 95% bootstrap CI."""
     pick = {"final": final_score, "last-2": last_two_score, "best": best_score}[which]

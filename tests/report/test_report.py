@@ -8,7 +8,7 @@ import pytest
 from activerl.report.build import build_report, machines_line
 from activerl.report.runs import find_runs, group_runs
 from activerl.report.stats import Curve, curve_from_runs, fewer_interactions, iqm, iqm_with_ci, steps_to_reach
-from activerl.report.tables import collection_table, goal_table, task_table
+from activerl.report.tables import collection_table, epoch_table, goal_table, task_table
 
 
 def write_run(root, task, method, seed, scores, learner="td3bc", steps_per_epoch=5000, variant="",
@@ -90,6 +90,7 @@ def test_a_task_scored_on_d4rl_returns_is_reported_once_with_the_paper_column(tm
         write_run(tmp_path, "maze2d-large-hard", method, 0, scores)
     text = build_report(tmp_path).read_text()
     ours, d4rl = text.split("## Scores on the d4rl scale")
+    d4rl = d4rl.split("\n## ")[0]  # the d4rl section alone, not the per-epoch tables after it
     assert "### hopper-medium-30" in ours and "### hopper-medium-30" not in d4rl
     assert "### maze2d-large-hard" in ours and "### maze2d-large-hard" in d4rl
     hopper_table = ours.split("### hopper-medium-30")[1].split("###")[0]
@@ -231,3 +232,19 @@ def test_iqm_over_a_chosen_subset_of_tasks(tmp_path):
     assert "| active | 80.0 | [80.0, 80.0] | 2 |" in medium
     with pytest.raises(ValueError, match=r"\*-expert-30"):
         build_report(tmp_path, iqm_tasks=("*-expert-30",))
+
+
+def test_epoch_table_lists_every_run_in_method_order_with_blanks_for_missing_epochs(tmp_path):
+    write_run(tmp_path, "maze2d-umaze", "active", 1, [0.0, 12.34, 56.0])
+    write_run(tmp_path, "maze2d-umaze", "active", 0, [0.0, 90.0, 5.0])
+    write_run(tmp_path, "maze2d-umaze", "finetune", 0, [0.0, 7.0])  # one epoch fewer (still running)
+    write_run(tmp_path, "maze2d-umaze", "offline", 0, [0.0])  # offline only: in the task table alone
+    by_label = group_runs(find_runs(tmp_path))["maze2d-umaze"]
+    lines = epoch_table(by_label).splitlines()
+    assert lines[0] == "| method | seed | 0 | 1 | 2 |"
+    # finetune before active (the paper's column order), seeds in order, the swing of seed 0 visible
+    assert lines[2:] == ["| finetune | 0 | 0.0 | 7.0 |  |", "| active | 0 | 0.0 | 90.0 | 5.0 |",
+                         "| active | 1 | 0.0 | 12.3 | 56.0 |"]
+    text = build_report(tmp_path).read_text()
+    assert "## Score at every epoch, run by run" in text and "| active | 1 | 0.0 | 12.3 | 56.0 |" in text
+    assert epoch_table({"offline": by_label["offline"]}) == ""
