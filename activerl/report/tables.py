@@ -25,6 +25,11 @@ def _ms(x: np.ndarray, digits: int = 1) -> str:
     return f"{np.nanmean(x):.{digits}f} ± {np.nanstd(x):.{digits}f}" if len(x) > 1 else f"{x[0]:.{digits}f}"
 
 
+def _head(columns) -> list[str]:
+    """A markdown table's header row and separator for these column names."""
+    return ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+
+
 def task_table(task: str, by_label: dict, key: str = "score_mean", with_paper: bool = True) -> str:
     """One row per method: offline (epoch 0), final, last-2 mean, best (each mean ± std over
     seeds), seeds, env steps, % fewer interactions than finetune, and the paper's number."""
@@ -33,7 +38,7 @@ def task_table(task: str, by_label: dict, key: str = "score_mean", with_paper: b
               f"% fewer than {BASELINE}"]
     if with_paper:
         header.append("paper (D4RL scale)")
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines = _head(header)
     curves = {label: curve_from_runs(runs, key) for label, runs in by_label.items()}
     for label in _in_method_order(by_label):
         c = curves[label]
@@ -94,9 +99,7 @@ def collection_table(by_label: dict) -> str:
         rows.append(f"| {label} | {len(per_seed)} | " + " | ".join(cells) + " |")
     if not rows:
         return ""
-    names = [name for name, _ in _COLLECTION_COLUMNS]
-    return "\n".join(["| " + " | ".join(["method", "seeds", *names]) + " |",
-                      "|" + "---|" * (2 + len(names)), *rows])
+    return "\n".join([*_head(["method", "seeds", *(name for name, _ in _COLLECTION_COLUMNS)]), *rows])
 
 
 def _collection_summary(run: RunRecord) -> tuple[float, ...] | None:
@@ -124,8 +127,7 @@ def epoch_table(by_label: dict, key: str = "score_mean") -> str:
     if not runs:
         return ""
     n_epochs = max(int(m["epoch"]) for r in runs for m in r.metrics) + 1
-    lines = ["| " + " | ".join(["method", "seed", *(str(e) for e in range(n_epochs))]) + " |",
-             "|" + "---|" * (2 + n_epochs)]
+    lines = _head(["method", "seed", *(str(e) for e in range(n_epochs))])
     for r in runs:
         cells = [""] * n_epochs  # a run with fewer epochs (or one still running) leaves blanks
         for m in r.metrics:
