@@ -61,6 +61,10 @@ VARIANTS = {
     # silent): on maze2d-large-hard the presets' active alternates between the goal region and
     # elsewhere epoch by epoch (RESULTS.md). Finetune does not collect by uncertainty: y25k's.
     "y25k-recent0": {"learner_steps_per_epoch": 25_000, "refit_recent_fraction": 0.0},
+    # ... and half of each learner batch drawn from the collected data (tried only at the cpu
+    # protocol's Y in session 2): on large-hard the few thousand rewarding steps collected near
+    # the goal are a tiny share of a uniform batch over the pruned offline data.
+    "y25k-online0.5": {"learner_steps_per_epoch": 25_000, "learner_online_fraction": 0.5},
 }
 # The methods each variant runs (default: finetune and active).
 VARIANT_METHODS = {"y25k": ("finetune", "active", "rnd"), "y25k-noterm": ("active",),
