@@ -71,8 +71,8 @@ def goal_table(by_label: dict) -> str:
             rows.append(f"| {label} | {len(last)} | {_ms(100 * reached)} | {_ms(100 * ended)} |")
     if not rows:
         return ""
-    return "\n".join(["| method | seeds | reached the goal (% of episodes) | ended at the goal (%) |",
-                      "|---|---|---|---|", *rows])
+    header = ["method", "seeds", "reached the goal (% of episodes)", "ended at the goal (%)"]
+    return "\n".join([*_head(header), *rows])
 
 
 # The columns of collection_table, in _collection_summary's order, with their decimals (reward
@@ -141,7 +141,7 @@ def iqm_table(grouped: dict, key: str = "score_mean", which: str = "final") -> s
     """Per method present on every task: IQM over tasks x seeds with a 95% bootstrap CI."""
     pick = {"final": final_score, "last-2": last_two_score, "best": best_score}[which]
     labels = set.intersection(*(set(by_label) for by_label in grouped.values())) if grouped else set()
-    lines = [f"| method | IQM of {which} score | 95% CI | tasks |", "|---|---|---|---|"]
+    lines = _head(["method", f"IQM of {which} score", "95% CI", "tasks"])
     for label in _in_method_order({label: next(g[label] for g in grouped.values()) for label in labels}):
         per_task = [pick(curve_from_runs(grouped[t][label], key)) for t in sorted(grouped)]
         m, lo, hi = iqm_with_ci(per_task)
