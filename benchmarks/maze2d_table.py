@@ -3,6 +3,7 @@
 
     python benchmarks/maze2d_table.py --part main --seeds 0 1 2
     python benchmarks/maze2d_table.py --part ablations --seeds 0 1 2 --time-budget-min 60
+    python benchmarks/maze2d_table.py --part ablations --variants y25k-noterm --seeds 0
     python benchmarks/maze2d_table.py --part metrics --seeds 0 1 2
     python benchmarks/maze2d_table.py --part variants --seeds 0 --tasks maze2d-medium-easy
     python benchmarks/maze2d_table.py --part restricted --seeds 0 1 2
@@ -69,12 +70,17 @@ VARIANTS = {
 # The methods each variant runs (default: finetune and active).
 VARIANT_METHODS = {"y25k": ("finetune", "active", "rnd"), "y25k-noterm": ("active",),
                    "y25k-recent0": ("active",), "y25k-unrewarded": ("active",)}
+# The ablations run under the presets and under the recipe that learns large-easy on this machine
+# (y25k-noterm: the paper's Y, no early stop; RESULTS.md); pick one with --variants. Their A+U is
+# the `active` run of the same variant.
+ABLATION_VARIANTS = ("", "y25k-noterm")
 PARTS = {
     # (task, learner, method, variant)
     "main": [(t, learner, m, "") for t in MAIN_TASKS
              for learner, m in (("td3bc", "offline"), ("bc", "offline"), ("td3bc", "finetune"),
                                 ("td3bc", "active"), ("td3bc", "rnd"))],
-    "ablations": [(t, "td3bc", m, "") for t in ABLATION_TASKS for m in ("I+R", "I+P", "I+U", "A+R", "A+P")],
+    "ablations": [(t, "td3bc", m, v) for t in ABLATION_TASKS for v in ABLATION_VARIANTS
+                  for m in ("I+R", "I+P", "I+U", "A+R", "A+P")],
     "metrics": [(t, "td3bc", f"active-{m}", "") for t in MAIN_TASKS for m in ("var", "mean", "min")],
     "variants": [(t, "td3bc", m, v) for t in MAIN_TASKS for v in VARIANTS
                  for m in VARIANT_METHODS.get(v, ("finetune", "active"))],
