@@ -5,6 +5,7 @@
     python benchmarks/maze2d_table.py --part ablations --seeds 0 1 2 --time-budget-min 60
     python benchmarks/maze2d_table.py --part ablations --variants y25k-noterm --seeds 0
     python benchmarks/maze2d_table.py --part metrics --seeds 0 1 2
+    python benchmarks/maze2d_table.py --part metrics --variants y25k-noterm --seeds 0
     python benchmarks/maze2d_table.py --part variants --seeds 0 --tasks maze2d-medium-easy
     python benchmarks/maze2d_table.py --part restricted --seeds 0 1 2
     python benchmarks/maze2d_table.py --part online --seeds 0 1 2   # protocol `online`, hours
@@ -70,9 +71,10 @@ VARIANTS = {
 # The methods each variant runs (default: finetune and active).
 VARIANT_METHODS = {"y25k": ("finetune", "active", "rnd"), "y25k-noterm": ("active",),
                    "y25k-recent0": ("active",), "y25k-unrewarded": ("active",)}
-# The ablations run under the presets and under the recipe that learns large-easy on this machine
-# (y25k-noterm: the paper's Y, no early stop; RESULTS.md); pick one with --variants. Their A+U is
-# the `active` run of the same variant.
+# The ablations (start x exploration, and the uncertainty metric) run under the presets and under
+# the recipe that learns the mazes on this machine (y25k-noterm: the paper's Y, no early stop;
+# RESULTS.md); pick one with --variants. Their A+U (and max metric) is the `active` run of the
+# same variant.
 ABLATION_VARIANTS = ("", "y25k-noterm")
 PARTS = {
     # (task, learner, method, variant)
@@ -81,7 +83,8 @@ PARTS = {
                                 ("td3bc", "active"), ("td3bc", "rnd"))],
     "ablations": [(t, "td3bc", m, v) for t in ABLATION_TASKS for v in ABLATION_VARIANTS
                   for m in ("I+R", "I+P", "I+U", "A+R", "A+P")],
-    "metrics": [(t, "td3bc", f"active-{m}", "") for t in MAIN_TASKS for m in ("var", "mean", "min")],
+    "metrics": [(t, "td3bc", f"active-{m}", v) for t in MAIN_TASKS for v in ABLATION_VARIANTS
+                for m in ("var", "mean", "min")],
     "variants": [(t, "td3bc", m, v) for t in MAIN_TASKS for v in VARIANTS
                  for m in VARIANT_METHODS.get(v, ("finetune", "active"))],
     # the appendix's fixed-initial-state variant, beside `main`'s finetune and active
