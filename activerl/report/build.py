@@ -11,7 +11,14 @@ from activerl.files import atomic_write_text
 from activerl.report.curves import bar_figure, learning_curves_figure
 from activerl.report.runs import find_runs, group_runs
 from activerl.report.stats import curve_from_runs
-from activerl.report.tables import collection_table, epoch_table, goal_table, iqm_table, task_table
+from activerl.report.tables import (
+    ablation_tables,
+    collection_table,
+    epoch_table,
+    goal_table,
+    iqm_table,
+    task_table,
+)
 
 SCALES = (("score_mean", "ours", "normalised score (our reference returns)"),
           ("score_d4rl_mean", "d4rl", "normalised score (D4RL reference returns)"))
@@ -54,6 +61,8 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
         for task in sorted(have):
             with_paper = scale == "d4rl" or task in one_scale
             md += [f"### {task}", "", task_table(task, have[task], key, with_paper=with_paper), ""]
+            for title, table in ablation_tables(task, have[task], key, with_paper=with_paper):
+                md += [f"### {task}: ablation, {title}", "", table, ""]
         if scale == "ours":
             for task in sorted(have):
                 goals = goal_table(have[task])

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from activerl.experiment.run_dir import RunDir
-from activerl.report.paper_numbers import paper_value
+from activerl.report.paper_numbers import ABLATIONS, METRICS, paper_value
 from activerl.report.runs import RunRecord
 from activerl.report.stats import (
     best_score,
@@ -135,6 +135,50 @@ def epoch_table(by_label: dict, key: str = "score_mean") -> str:
                 cells[int(m["epoch"])] = f"{m[key]:.1f}"
         lines.append(f"| {r.label} | {r.seed} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+# The paper's two ablation tables: (title, row name -> our method name, the paper's numbers).
+# Their full method (A+U, the max metric) is our `active` run of the same variant.
+ABLATION_GRIDS = (
+    ("start x exploration (the paper's Table 2)",
+     {"I+R": "I+R", "I+P": "I+P", "I+U": "I+U", "A+R": "A+R", "A+P": "A+P", "A+U": "active"}, ABLATIONS),
+    ("uncertainty metric (the paper's Table 4)",
+     {"var": "active-var", "mean": "active-mean", "min": "active-min", "max": "active"}, METRICS),
+)
+
+
+def ablation_tables(task: str, by_label: dict, key: str = "score_mean",
+                    with_paper: bool = True) -> list[tuple[str, str]]:
+    """The paper's ablation tables rebuilt from our runs: (title, markdown) for each grid and
+    protocol variant with at least one ablation run on `task` (the full method alone is no
+    ablation). Rows in the paper's order, each with seeds, env steps (a run still going has
+    fewer), final, last-2 mean and best (mean ± std over seeds, blank for a row not run), and
+    the paper's number (under its own recipe, whatever our variant)."""
+    out = []
+    variants = sorted({r.variant for runs in by_label.values() for r in runs}, key=lambda v: (v != "", v))
+    for title, rows, paper in ABLATION_GRIDS:
+        if task not in paper:
+            continue
+        for variant in variants:
+            labels = {row: f"{name}+{variant}" if variant else name for row, name in rows.items()}
+            ablations_run = [lb for row, lb in labels.items() if lb in by_label and rows[row] != "active"]
+            if not ablations_run:
+                continue
+            header = ["ablation", "seeds", "env steps", "final", "last-2 mean", "best"]
+            if with_paper:
+                header.append("paper (D4RL scale)")
+            lines = _head(header)
+            for row, label in labels.items():
+                cells = [""] * 5
+                if label in by_label:
+                    c = curve_from_runs(by_label[label], key)
+                    cells = [str(c.scores.shape[0]), str(int(c.env_steps[-1])), _ms(final_score(c)),
+                             _ms(last_two_score(c)), _ms(best_score(c))]
+                if with_paper:
+                    cells.append(f"{paper[task][row]:.1f}")
+                lines.append(f"| {row} | " + " | ".join(cells) + " |")
+            out.append((f"{title}, {'variant ' + variant if variant else 'presets'}", "\n".join(lines)))
+    return out
 
 
 def iqm_table(grouped: dict, key: str = "score_mean", which: str = "final") -> str:

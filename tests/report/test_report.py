@@ -8,7 +8,7 @@ import pytest
 from activerl.report.build import build_report, machines_line
 from activerl.report.runs import find_runs, group_runs
 from activerl.report.stats import Curve, curve_from_runs, fewer_interactions, iqm, iqm_with_ci, steps_to_reach
-from activerl.report.tables import collection_table, epoch_table, goal_table, task_table
+from activerl.report.tables import ablation_tables, collection_table, epoch_table, goal_table, task_table
 
 
 def write_run(root, task, method, seed, scores, learner="td3bc", steps_per_epoch=5000, variant="",
@@ -248,3 +248,29 @@ def test_epoch_table_lists_every_run_in_method_order_with_blanks_for_missing_epo
     text = build_report(tmp_path).read_text()
     assert "## Score at every epoch, run by run" in text and "| active | 1 | 0.0 | 12.3 | 56.0 |" in text
     assert epoch_table({"offline": by_label["offline"]}) == ""
+
+
+def test_ablation_grids_rebuild_the_papers_tables_per_variant(tmp_path):
+    task = "maze2d-large-easy"
+    for seed in range(2):
+        write_run(tmp_path, task, "active", seed, [0, 50, 80 + 10 * seed], variant="y25k-noterm")
+    write_run(tmp_path, task, "I+U", 0, [0, 1, 3], variant="y25k-noterm")
+    write_run(tmp_path, task, "active-var", 0, [0, 20, 40], variant="y25k-noterm")
+    write_run(tmp_path, task, "active", 0, [0, 5, 6])  # presets: the full method alone, no grid
+    write_run(tmp_path, "maze2d-medium-easy", "I+U", 0, [0, 1])  # no Table 2 for this task
+    grouped = group_runs(find_runs(tmp_path))
+    tables = dict(ablation_tables(task, grouped[task]))
+    starts = "start x exploration (the paper's Table 2), variant y25k-noterm"
+    metrics = "uncertainty metric (the paper's Table 4), variant y25k-noterm"
+    assert set(tables) == {starts, metrics}
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.strip("|").split("|")[1:]]
+            for line in tables[starts].splitlines()[2:]}
+    assert list(rows) == ["I+R", "I+P", "I+U", "A+R", "A+P", "A+U"]
+    assert rows["I+U"] == ["1", "10000", "3.0", "2.0", "3.0", "51.1"]
+    assert rows["A+U"][:3] == ["2", "10000", "85.0 ± 5.0"]  # A+U is `active` of the same variant
+    assert rows["I+R"] == ["", "", "", "", "", "45.5"]  # not run: blank, the paper's number kept
+    metric_rows = tables[metrics].splitlines()[2:]
+    assert [line.split("|")[1].strip() for line in metric_rows] == ["var", "mean", "min", "max"]
+    assert ablation_tables("maze2d-medium-easy", grouped["maze2d-medium-easy"]) == []
+    report = build_report(tmp_path).read_text()
+    assert f"### maze2d-large-easy: ablation, {starts}" in report
