@@ -15,7 +15,10 @@ Each run lives in benchmarks/runs/maze2d/<task>/<learner>-<method>/seed<k>; fini
 skipped and unfinished ones resumed from their last epoch checkpoint, so the script can be
 stopped (or run out of time) and started again. The offline phase is shared by every method
 of a task and seed. Runs that would duplicate another run exactly are not repeated: A+U is
-`active`, and `active-max` is `active` too (max is the paper's metric).
+`active`, and `active-max` is `active` too (max is the paper's metric); `active-mean` is
+`active-var`: the mean squared pairwise distance is 2K/(K-1) times the variance, and the agent
+uses uncertainties only through argmaxes and a percentile threshold of its own scores, so the
+two runs are the same run (checked: every epoch-1 figure equal, the threshold 2.5x at K = 5).
 
 The comparison to read is the `y25k` variant (the paper's Y = 25,000 learner steps per epoch):
 under the `cpu` preset's Y = 5,000 finetune cannot use its data and stays at the offline level
@@ -84,7 +87,7 @@ PARTS = {
     "ablations": [(t, "td3bc", m, v) for t in ABLATION_TASKS for v in ABLATION_VARIANTS
                   for m in ("I+R", "I+P", "I+U", "A+R", "A+P")],
     "metrics": [(t, "td3bc", f"active-{m}", v) for t in MAIN_TASKS for v in ABLATION_VARIANTS
-                for m in ("var", "mean", "min")],
+                for m in ("var", "min")],
     "variants": [(t, "td3bc", m, v) for t in MAIN_TASKS for v in VARIANTS
                  for m in VARIANT_METHODS.get(v, ("finetune", "active"))],
     # the appendix's fixed-initial-state variant, beside `main`'s finetune and active

@@ -137,13 +137,16 @@ def epoch_table(by_label: dict, key: str = "score_mean") -> str:
     return "\n".join(lines)
 
 
-# The paper's two ablation tables: (title, row name -> our method name, the paper's numbers).
-# Their full method (A+U, the max metric) is our `active` run of the same variant.
+# The paper's two ablation tables: (title, row name -> our method names, first present taken,
+# the paper's numbers). Their full method (A+U, the max metric) is our `active` run of the same
+# variant; the mean metric is a rescaled var (metrics.py), so a var run stands for it.
 ABLATION_GRIDS = (
     ("start x exploration (the paper's Table 2)",
-     {"I+R": "I+R", "I+P": "I+P", "I+U": "I+U", "A+R": "A+R", "A+P": "A+P", "A+U": "active"}, ABLATIONS),
+     {"I+R": ("I+R",), "I+P": ("I+P",), "I+U": ("I+U",), "A+R": ("A+R",), "A+P": ("A+P",),
+      "A+U": ("active",)}, ABLATIONS),
     ("uncertainty metric (the paper's Table 4)",
-     {"var": "active-var", "mean": "active-mean", "min": "active-min", "max": "active"}, METRICS),
+     {"var": ("active-var",), "mean": ("active-mean", "active-var"), "min": ("active-min",),
+      "max": ("active",)}, METRICS),
 )
 
 
@@ -160,23 +163,26 @@ def ablation_tables(task: str, by_label: dict, key: str = "score_mean",
         if task not in paper:
             continue
         for variant in variants:
-            labels = {row: f"{name}+{variant}" if variant else name for row, name in rows.items()}
-            ablations_run = [lb for row, lb in labels.items() if lb in by_label and rows[row] != "active"]
-            if not ablations_run:
+            labels = {}  # row -> (label, method name) of the run standing for it, if any
+            for row, names in rows.items():
+                found = [(f"{n}+{variant}" if variant else n, n) for n in names]
+                labels[row] = next(((lb, n) for lb, n in found if lb in by_label), (None, None))
+            if not any(n not in (None, "active") for _, n in labels.values()):
                 continue
             header = ["ablation", "seeds", "env steps", "final", "last-2 mean", "best"]
             if with_paper:
                 header.append("paper (D4RL scale)")
             lines = _head(header)
-            for row, label in labels.items():
+            for row, (label, name) in labels.items():
                 cells = [""] * 5
-                if label in by_label:
+                if label is not None:
                     c = curve_from_runs(by_label[label], key)
                     cells = [str(c.scores.shape[0]), str(int(c.env_steps[-1])), _ms(final_score(c)),
                              _ms(last_two_score(c)), _ms(best_score(c))]
                 if with_paper:
                     cells.append(f"{paper[task][row]:.1f}")
-                lines.append(f"| {row} | " + " | ".join(cells) + " |")
+                shown = row if name in (None, rows[row][0]) else f"{row} (= {name.removeprefix('active-')})"
+                lines.append(f"| {shown} | " + " | ".join(cells) + " |")
             out.append((f"{title}, {'variant ' + variant if variant else 'presets'}", "\n".join(lines)))
     return out
 

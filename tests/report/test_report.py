@@ -270,7 +270,9 @@ def test_ablation_grids_rebuild_the_papers_tables_per_variant(tmp_path):
     assert rows["A+U"][:3] == ["2", "10000", "85.0 ± 5.0"]  # A+U is `active` of the same variant
     assert rows["I+R"] == ["", "", "", "", "", "45.5"]  # not run: blank, the paper's number kept
     metric_rows = tables[metrics].splitlines()[2:]
-    assert [line.split("|")[1].strip() for line in metric_rows] == ["var", "mean", "min", "max"]
+    # mean is a rescaled var: the var run stands for it, and says so
+    assert [line.split("|")[1].strip() for line in metric_rows] == ["var", "mean (= var)", "min", "max"]
+    assert metric_rows[1].split("|")[2:5] == metric_rows[0].split("|")[2:5]
     assert ablation_tables("maze2d-medium-easy", grouped["maze2d-medium-easy"]) == []
     report = build_report(tmp_path).read_text()
     assert f"### maze2d-large-easy: ablation, {starts}" in report
