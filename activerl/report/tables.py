@@ -25,6 +25,12 @@ def _ms(x: np.ndarray, digits: int = 1) -> str:
     return f"{np.nanmean(x):.{digits}f} ± {np.nanstd(x):.{digits}f}" if len(x) > 1 else f"{x[0]:.{digits}f}"
 
 
+def _summary_cells(c) -> list[str]:
+    """A curve's seeds, env steps, final, last-2 mean and best (mean ± std over seeds)."""
+    return [str(c.scores.shape[0]), str(int(c.env_steps[-1])), _ms(final_score(c)),
+            _ms(last_two_score(c)), _ms(best_score(c))]
+
+
 def _head(columns) -> list[str]:
     """A markdown table's header row and separator for these column names."""
     return ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
@@ -44,9 +50,8 @@ def task_table(task: str, by_label: dict, key: str = "score_mean", with_paper: b
         c = curves[label]
         base_label = _baseline_for(by_label[label][0], curves)
         fewer = None if base_label in (None, label) else fewer_interactions(c, curves[base_label])
-        row = [label, str(c.scores.shape[0]), str(int(c.env_steps[-1])), _ms(c.scores[:, 0]),
-               _ms(final_score(c)), _ms(last_two_score(c)), _ms(best_score(c)),
-               "-" if fewer is None else f"{fewer:.1f}"]
+        seeds, steps, *scores = _summary_cells(c)
+        row = [label, seeds, steps, _ms(c.scores[:, 0]), *scores, "-" if fewer is None else f"{fewer:.1f}"]
         if with_paper:
             # a variant is not the paper's recipe, so it gets no paper number
             p = None if by_label[label][0].variant else paper_value(task, label)
@@ -174,11 +179,8 @@ def ablation_tables(task: str, by_label: dict, key: str = "score_mean",
                 header.append("paper (D4RL scale)")
             lines = _head(header)
             for row, (label, name) in labels.items():
-                cells = [""] * 5
-                if label is not None:
-                    c = curve_from_runs(by_label[label], key)
-                    cells = [str(c.scores.shape[0]), str(int(c.env_steps[-1])), _ms(final_score(c)),
-                             _ms(last_two_score(c)), _ms(best_score(c))]
+                cells = ([""] * (len(header) - 1 - with_paper) if label is None
+                         else _summary_cells(curve_from_runs(by_label[label], key)))
                 if with_paper:
                     cells.append(f"{paper[task][row]:.1f}")
                 shown = row if name in (None, rows[row][0]) else f"{row} (= {name.removeprefix('active-')})"
