@@ -12,6 +12,15 @@ deterministic policy, `--episodes` episodes from rho (`activerl.experiment.evalu
 D4RL's protocol), scored on both our reference returns and D4RL's. The table printed at the
 end sits next to CORL's published D4RL figures (last checkpoint) from shared/notes/anchors.md;
 note those come from D4RL's own environment and 1M updates.
+
+`--data-from RUN_DIR` trains instead on the data a run ended with (the replay buffer of its last
+checkpoint: the pruned offline data plus everything it collected), from scratch, on the run's
+task; results go under `--out/<task>/<run>/<algo>/seed<k>/`. This separates "the collected
+data cannot teach the task" from "fine-tuning did not learn what the data could teach":
+
+    PYTHONPATH=. python benchmarks/learner_quality.py --algos td3bc iql --seeds 0 --steps 100000 \
+        --data-from benchmarks/runs/maze2d/maze2d-large-hard/td3bc-active+y25k-online0.5/seed0 \
+        --out benchmarks/runs/retrain
 Hyper-parameters: each learner's paper defaults (IQL: its locomotion settings, as CORL's maze2d
 configs; BC: d3rlpy's, as the paper). Run it alone on the machine.
 """
@@ -28,6 +37,7 @@ import numpy as np
 from activerl.datasets.replay_buffer import ReplayBuffer
 from activerl.datasets.transitions import DataSpec
 from activerl.experiment.evaluation import evaluate
+from activerl.experiment.run_dir import RunDir
 from activerl.files import atomic_write_json, read_json
 from activerl.learners import get_learner
 from activerl.learners.training import mean_metrics
@@ -41,14 +51,29 @@ PUBLISHED = {
 }
 
 
+def run_data(data_from: Path) -> tuple[str, ReplayBuffer]:
+    """The task and final replay buffer of a run directory (its last checkpoint)."""
+    run = RunDir(data_from)
+    checkpoint = run.latest_checkpoint()
+    if checkpoint is None:
+        raise SystemExit(f"{data_from}: no checkpoint/ whose buffer to train on")
+    task_name = read_json(run.root / "config.json")["task"]
+    return task_name, ReplayBuffer.load(checkpoint / "buffer.npz")
+
+
 def run_one(algo: str, task_name: str, seed: int, args: argparse.Namespace) -> dict:
     steps, chunk, episodes = args.steps, args.chunk, args.episodes
-    run_dir = args.out / task_name / algo / f"seed{seed}"
+    if args.data_from is None:
+        run_dir = args.out / task_name / algo / f"seed{seed}"
+    else:
+        run_dir = (args.out / task_name / args.data_from.parent.name / args.data_from.name
+                   / algo / f"seed{seed}")
     result_path = run_dir / f"result-{steps}.json"
     if result_path.is_file():
         return read_json(result_path)
     task = get_task(task_name, num_samples=args.num_samples)
-    data = task.offline_dataset()
+    # Standardisation comes from the training data itself, as for any offline learner.
+    data = task.offline_dataset() if args.data_from is None else run_data(args.data_from)[1].transitions()
     spec = DataSpec.from_transitions(data)
     buffer = ReplayBuffer.from_transitions(data).arrays()
     defn = get_learner(algo)
@@ -77,6 +102,8 @@ def run_one(algo: str, task_name: str, seed: int, args: argparse.Namespace) -> d
     returns = evaluate(task, defn, state, episodes, seed=1000 + seed)
     result = {
         "algo": algo, "task": task_name, "seed": seed, "steps": steps, "episodes": episodes,
+        "data": "offline dataset" if args.data_from is None else str(args.data_from),
+        "transitions": len(data), "rewarding_transitions": int((data.rewards > 0).sum()),
         "train_seconds": seconds, "return_mean": float(returns.mean()),
         "score": float(task.normalized_score(returns).mean()),
         "score_d4rl_ref": float(task.normalized_score(returns, reference="d4rl").mean()),
@@ -96,7 +123,11 @@ def main() -> None:
     p.add_argument("--num-samples", type=int, default=None,
                    help="size of the generated dataset (default D4RL's: 2M medium, 4M large)")
     p.add_argument("--out", type=Path, default=Path("runs/learner_quality"))
+    p.add_argument("--data-from", type=Path, default=None, metavar="RUN_DIR",
+                   help="train on this run's final replay buffer instead (its task; --tasks ignored)")
     args = p.parse_args()
+    if args.data_from is not None:
+        args.tasks = [run_data(args.data_from)[0]]
     for name, value in (("steps", args.steps), ("chunk", args.chunk), ("episodes", args.episodes)):
         if value <= 0:
             raise SystemExit(f"Expect `--{name}` to be positive, actually: {value}")

@@ -70,6 +70,12 @@ VARIANTS = {
     # protocol's Y in session 2): on large-hard the few thousand rewarding steps collected near
     # the goal are a tiny share of a uniform batch over the pruned offline data.
     "y25k-online0.5": {"learner_steps_per_epoch": 25_000, "learner_online_fraction": 0.5},
+    # ... y25k-noterm with LayerNorm in the critics (as the locomotion table's `ln`): on
+    # maze2d-large-hard, whose pruned data holds no reward, the plain offline critic values the
+    # data at ~2 where the true value is 0 (large-easy's: 0.05; RESULTS.md), a spurious landscape
+    # the few rewards collected must overcome. Its offline phase is its own.
+    "y25k-noterm-ln": {"learner_steps_per_epoch": 25_000, "agent_overrides": NO_EARLY_STOP,
+                       "learner_overrides": {"critic_layer_norm": True}},
 }
 # The methods each variant runs (default: finetune and active).
 VARIANT_METHODS = {"y25k": ("finetune", "active", "rnd"), "y25k-noterm": ("active",),
