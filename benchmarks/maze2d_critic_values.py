@@ -10,7 +10,7 @@ transition is 0, so any level the critic holds there is the critic's own error, 
 must overcome it with the rewards it collects (RESULTS.md, session 16). `--buffer` evaluates on a
 run checkpoint's replay buffer instead (the offline data plus what the run collected):
 
-    python benchmarks/maze2d_critic_values.py maze2d-large-hard RUN/checkpoint/epoch_016/learner.msgpack \
+    python benchmarks/maze2d_critic_values.py maze2d-large-hard RUN/checkpoint/epoch_016/learner.msgpack \\
         --buffer RUN/checkpoint/epoch_016/buffer.npz --figure docs/figures/critic-values.png
 
 `--figure` also draws the evaluated positions on the maze, coloured by Q(s, pi(s)).
