@@ -51,14 +51,13 @@ PUBLISHED = {
 }
 
 
-def run_data(data_from: Path) -> tuple[str, ReplayBuffer]:
-    """The task and final replay buffer of a run directory (its last checkpoint)."""
+def run_data(data_from: Path) -> tuple[str, Path]:
+    """The task of a run directory and the path of its final replay buffer (last checkpoint)."""
     run = RunDir(data_from)
     checkpoint = run.latest_checkpoint()
     if checkpoint is None:
         raise SystemExit(f"{data_from}: no checkpoint/ whose buffer to train on")
-    task_name = read_json(run.root / "config.json")["task"]
-    return task_name, ReplayBuffer.load(checkpoint / "buffer.npz")
+    return read_json(run.root / "config.json")["task"], checkpoint / "buffer.npz"
 
 
 def run_one(algo: str, task_name: str, seed: int, args: argparse.Namespace) -> dict:
@@ -73,7 +72,8 @@ def run_one(algo: str, task_name: str, seed: int, args: argparse.Namespace) -> d
         return read_json(result_path)
     task = get_task(task_name, num_samples=args.num_samples)
     # Standardisation comes from the training data itself, as for any offline learner.
-    data = task.offline_dataset() if args.data_from is None else run_data(args.data_from)[1].transitions()
+    data = (task.offline_dataset() if args.data_from is None
+            else ReplayBuffer.load(run_data(args.data_from)[1]).transitions())
     spec = DataSpec.from_transitions(data)
     buffer = ReplayBuffer.from_transitions(data).arrays()
     defn = get_learner(algo)

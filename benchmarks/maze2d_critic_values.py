@@ -52,6 +52,9 @@ def main() -> int:
     p.add_argument("--figure", type=Path, default=None, help="also write a map of Q(s, pi(s)) here (PNG)")
     p.add_argument("--title", default=None, help="the figure's title (default: task and source)")
     args = p.parse_args()
+    if args.sample <= 0 or args.band <= 0:
+        raise SystemExit(f"Expect `--sample` and `--band` to be positive, actually: "
+                         f"{args.sample}, {args.band}")
     if not args.task.startswith("maze2d"):
         raise SystemExit(f"task {args.task!r} is not a maze2d task")
     task = get_task(args.task)
@@ -87,7 +90,7 @@ def main() -> int:
 
 
 def draw_value_map(task, observations: np.ndarray, q: np.ndarray, path: Path, title: str) -> None:
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # here, after maze_plot has selected the Agg backend
 
     fig, ax = plt.subplots(figsize=(7, 5.6))
     draw_maze(ax, task.layout)
