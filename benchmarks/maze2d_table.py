@@ -76,10 +76,21 @@ VARIANTS = {
     # the few rewards collected must overcome. Its offline phase is its own.
     "y25k-noterm-ln": {"learner_steps_per_epoch": 25_000, "agent_overrides": NO_EARLY_STOP,
                        "learner_overrides": {"critic_layer_norm": True}},
+    # ... and active stopping as the paper does until a trajectory first earns reward, then
+    # running it to the horizon (termination "uncertainty-until-reward", our extension): noterm
+    # learns to stay at the goal but starts 7 trajectories an epoch, too few to find the goal of
+    # large-hard, where the paper's stop starts ~86 and passes through. With plain and with
+    # LayerNorm critics (the latter shares y25k-noterm-ln's offline phase and finetune).
+    "y25k-untilreward": {"learner_steps_per_epoch": 25_000,
+                         "agent_overrides": {"termination": "uncertainty-until-reward"}},
+    "y25k-untilreward-ln": {"learner_steps_per_epoch": 25_000,
+                            "agent_overrides": {"termination": "uncertainty-until-reward"},
+                            "learner_overrides": {"critic_layer_norm": True}},
 }
 # The methods each variant runs (default: finetune and active).
 VARIANT_METHODS = {"y25k": ("finetune", "active", "rnd"), "y25k-noterm": ("active",),
-                   "y25k-recent0": ("active",), "y25k-unrewarded": ("active",)}
+                   "y25k-recent0": ("active",), "y25k-unrewarded": ("active",),
+                   "y25k-untilreward": ("active",), "y25k-untilreward-ln": ("active",)}
 # The ablations (start x exploration, and the uncertainty metric) run under the presets and under
 # the recipe that learns the mazes on this machine (y25k-noterm: the paper's Y, no early stop;
 # RESULTS.md); pick one with --variants. Their A+U (and max metric) is the `active` run of the

@@ -33,7 +33,8 @@ class RunArgs:
     noise_scale: float | None = None  # override beta (candidate-action noise)
     threshold_percentile: float | None = None  # override the early-stop percentile
     max_trajectory_steps: int | None = None  # override the per-trajectory cap
-    termination: str | None = None  # override beta: uncertainty (paper), uncertainty-unrewarded, horizon
+    # override beta: uncertainty (paper), uncertainty-unrewarded, uncertainty-until-reward, horizon
+    termination: str | None = None
     reach_tolerance: float | None = None  # restricted: override the travel tolerance (maze: (x, y) units)
     reach_max_steps: int | None = None  # restricted: override the travel-step cap
     learner_set: tuple[str, ...] = ()  # learner config fields, FIELD=VALUE (e.g. critic_layer_norm=true)

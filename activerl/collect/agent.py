@@ -183,16 +183,20 @@ class ActiveAgent:
             raise FloatingPointError(f"non-finite action {action} proposed in state {np.asarray(obs)}")
         return np.clip(action, self.action_low, self.action_high)
 
-    def should_stop(self, obs: np.ndarray, steps_taken: int, reward: float = 0.0) -> bool:
+    def should_stop(self, obs: np.ndarray, steps_taken: int, reward: float = 0.0,
+                    rewarded: bool = False) -> bool:
         """beta: stop once the state `obs` is known, after at least `min_trajectory_steps` steps;
         also at the per-trajectory cap. `reward` is that of the step that reached `obs` (rule
-        "uncertainty-unrewarded" does not stop on a rewarding step). (Terminal states and the
-        horizon are the caller's to see.)"""
+        "uncertainty-unrewarded" does not stop on a rewarding step); `rewarded` says whether any
+        step of this trajectory so far earned reward (rule "uncertainty-until-reward" then never
+        stops it). (Terminal states and the horizon are the caller's to see.)"""
         self.last_state_uncertainty = float(self.state_uncertainties(np.asarray(obs)[None])[0])
+        rule = self.config.termination
+        if rule == "uncertainty-until-reward" and (rewarded or reward > 0):
+            return False
         cap = self.config.max_trajectory_steps
         if cap is not None and steps_taken >= cap:
             return True
-        rule = self.config.termination
         if rule == "horizon" or steps_taken < self.config.min_trajectory_steps:
             return False
         if rule == "uncertainty-unrewarded" and reward > 0:

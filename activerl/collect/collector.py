@@ -110,13 +110,14 @@ class Collector:
             # --- Explore with pi until beta (or the episode, the cap, the budget) stops ---
             agent.should_stop(obs, 0)  # scores the start; never stops before min_trajectory_steps >= 1
             uncertainties = [agent.last_state_uncertainty]
-            steps, explored = 0, 0
+            steps, explored, rewarded = 0, 0, False
             while reason is None:
                 action = agent.propose_action(obs)
                 explored += agent.last_action_explored
                 next_obs, reward, terminated, reason = self._step(obs, action, remaining)
                 steps, remaining, ret = steps + 1, remaining - 1, ret + reward
-                if reason is None and agent.should_stop(next_obs, steps, reward):
+                rewarded = rewarded or reward > 0
+                if reason is None and agent.should_stop(next_obs, steps, reward, rewarded):
                     reason = "cap" if cap is not None and steps >= cap else "known"
                 elif reason is None:
                     uncertainties.append(agent.last_state_uncertainty)

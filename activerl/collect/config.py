@@ -7,7 +7,7 @@ import types
 
 START_RULES = ("active", "random", "rho", "reach")
 EXPLORATION_RULES = ("uncertainty", "policy", "random")
-TERMINATION_RULES = ("uncertainty", "uncertainty-unrewarded", "horizon")
+TERMINATION_RULES = ("uncertainty", "uncertainty-unrewarded", "uncertainty-until-reward", "horizon")
 # The agent overrides of a run without early stopping: every trajectory runs to a terminal or the
 # task's time limit (the baselines' rule; for the active agent a diagnostic, not the paper's method).
 NO_EARLY_STOP = types.MappingProxyType({"termination": "horizon", "max_trajectory_steps": None})
@@ -37,8 +37,12 @@ class AgentConfig:
     # (uncertainty below the threshold; the paper); "uncertainty-unrewarded" likewise, except
     # on a step that earned reward (> 0), so a trajectory is not stopped while it is at a
     # sparse goal, however familiar (our extension: the paper's rule leaves the learner few
-    # transitions around the goal); "horizon" runs to the task
-    # horizon. With dense positive rewards "uncertainty-unrewarded" never stops on `known`.
+    # transitions around the goal); "uncertainty-until-reward" stops as the paper does (on
+    # `known` or at the cap) until the trajectory first earns reward, and from then on runs to
+    # the task horizon (our extension: the paper's many short trajectories cover the starts, and
+    # one that finds a sparse goal records staying there, overshooting and coming back, which
+    # neither the paper's rule nor "uncertainty-unrewarded" keeps); "horizon" runs to the task
+    # horizon. With dense positive rewards both extensions never stop on `known`.
     termination: str = "uncertainty"
     # The threshold is this percentile of the state uncertainties of the agent's own data
     # (offline data plus everything collected), recomputed after every refit.

@@ -101,6 +101,38 @@ def test_unrewarded_rule_does_not_stop_on_a_rewarding_step(termination, length):
     assert t.rewards[length - 1] == (0.0 if termination == "uncertainty-unrewarded" else 1.0)
 
 
+@pytest.mark.parametrize("termination, reason, length", [
+    ("uncertainty", "known", 2), ("uncertainty-unrewarded", "cap", 3),
+    ("uncertainty-until-reward", "horizon", 20)])
+def test_until_reward_rule_runs_a_rewarded_trajectory_to_the_horizon(termination, reason, length):
+    # From x = 0.95 falling 0.1 per step, the first step earns reward (x = 0.85 > 0.5) and x < 0.8
+    # (known) from step 2: the paper's rule stops there, the unrewarded rule at the 3-step cap
+    # (the reward lasts to step 4), the until-reward rule at neither, only at the 20-step horizon.
+    task = LineTask(horizon=20, pool=[0.95])
+    cfg = AgentConfig(start="active", epsilon=0.0, min_trajectory_steps=1, max_trajectory_steps=3,
+                      termination=termination)
+    agent = make_agent(task, cfg, learner=line_learner(drift=-1.0))
+    agent.threshold = 0.8
+    t, records = Collector(task, task.make_env(), agent).collect(50, 0)
+    assert (records[0].stop_reason, records[0].length) == (reason, length)
+    check_flags(t, records)
+
+
+def test_until_reward_rule_stops_like_the_papers_before_any_reward():
+    # From x = 0.45 (no reward: x <= 0.5) falling 0.1 per step, known (x < 0.3) at step 2.
+    task = LineTask(horizon=20, pool=[0.45])
+    lengths = {}
+    for rule in ("uncertainty", "uncertainty-until-reward"):
+        cfg = AgentConfig(start="active", epsilon=0.0, min_trajectory_steps=1, max_trajectory_steps=None,
+                          termination=rule)
+        agent = make_agent(task, cfg, learner=line_learner(drift=-1.0))
+        agent.threshold = 0.3
+        _, records = Collector(task, task.make_env(), agent).collect(10, 0)
+        lengths[rule] = [(r.stop_reason, r.length) for r in records]
+    assert lengths["uncertainty-until-reward"] == lengths["uncertainty"]
+    assert lengths["uncertainty"][0] == ("known", 2)
+
+
 def test_known_start_still_spends_min_steps():
     # Every state is below the threshold: each trajectory runs exactly min_trajectory_steps.
     task = LineTask(pool=[-0.9])
