@@ -80,7 +80,8 @@ VARIANTS = {
     # running it to the horizon (termination "uncertainty-until-reward", our extension): noterm
     # learns to stay at the goal but starts 7 trajectories an epoch, too few to find the goal of
     # large-hard, where the paper's stop starts ~86 and passes through. With plain and with
-    # LayerNorm critics (the latter shares y25k-noterm-ln's offline phase and finetune).
+    # LayerNorm critics (the latter shares y25k-noterm-ln's offline phase; its finetune twin is
+    # y25k-noterm-ln's). The plain one did not learn large-hard seed 0 (final -1.1; RESULTS.md, session 18).
     "y25k-untilreward": {"learner_steps_per_epoch": 25_000,
                          "agent_overrides": {"termination": "uncertainty-until-reward"}},
     "y25k-untilreward-ln": {"learner_steps_per_epoch": 25_000,
