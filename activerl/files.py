@@ -1,13 +1,16 @@
 """Atomic file writes and pytree (de)serialisation shared by every saved object.
 
-Nothing on disk is ever half-written: data goes to `<path>.tmp` and is moved into place with
-`os.replace`, which is atomic on POSIX file systems.
+Nothing on disk is ever half-written: data goes to a temporary file next to `path` and is moved
+into place with `os.replace`, which is atomic on POSIX file systems. The temporary name is unique
+to each write, so two processes writing the same file (two sweeps making one shared dataset) do
+not move each other's half-written file; the last complete write wins.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import uuid
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -17,15 +20,19 @@ import jax
 import numpy as np
 
 
+def _temporary_name(path: Path) -> Path:
+    """`<name>.<pid>-<random>.tmp<suffix>`: the suffix kept so np.savez does not append its own."""
+    return path.with_name(f"{path.name}.{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp{path.suffix}")
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+
+    atomic_write_with(path, write)
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
@@ -40,7 +47,7 @@ def atomic_write_with(path: str | os.PathLike, write: Callable[[Path], None]) ->
     """Let `write(tmp_path)` produce the file (e.g. np.savez, savefig), then move it into place."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp" + path.suffix)
+    tmp = _temporary_name(path)
     try:
         write(tmp)
         os.replace(tmp, path)

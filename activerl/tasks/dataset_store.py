@@ -10,11 +10,17 @@ Minari stores one HDF5 group per episode, so reading a dataset of many short epi
 (hopper-random: ~45k episodes of ~20 steps, several minutes at ~7 ms per episode here). Next to
 Minari's files, `activerl-flat.npz` keeps the same arrays flat; it is used only when its arrays
 match the SHA-256 that `activerl.json` records for the Minari data, and rebuilt otherwise.
+
+Two processes that need the same missing dataset (two sweeps on tasks of one maze) take turns on
+a lock file under `<root>/.locks`: the first generates and writes it, the second then reads it
+rather than generating it again.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import fcntl
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -45,13 +51,27 @@ def load_or_generate(dataset_id: str, root: Path, metadata: dict, task_name: str
                      generate: Callable[[], Transitions],
                      write: Callable[[Transitions, str, dict], None]) -> Transitions:
     """The stored dataset if its metadata matches; else `generate()`, `write(t, id, metadata)`, t."""
-    if minari_io.dataset_exists(dataset_id, root):
-        check_metadata(dataset_id, root, metadata, task_name)
-        return read_dataset(dataset_id, root)
-    t = generate()
-    write(t, dataset_id, metadata)
-    _write_flat(t, dataset_id, root)
-    return t
+    with _dataset_lock(dataset_id, root):
+        if minari_io.dataset_exists(dataset_id, root):
+            check_metadata(dataset_id, root, metadata, task_name)
+            return read_dataset(dataset_id, root)
+        t = generate()
+        write(t, dataset_id, metadata)
+        _write_flat(t, dataset_id, root)
+        return t
+
+
+@contextmanager
+def _dataset_lock(dataset_id: str, root: Path) -> Iterator[None]:
+    """Hold an exclusive lock on this dataset id (released when the process ends, even if killed)."""
+    lock = Path(root) / ".locks" / (dataset_id.replace("/", "__") + ".lock")
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def read_dataset(dataset_id: str, root: Path) -> Transitions:

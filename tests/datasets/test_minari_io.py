@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import threading
+import time
 from pathlib import Path
 
 import h5py
@@ -15,6 +17,7 @@ from activerl.datasets.minari_io import read_minari, transitions_digest, write_m
 from activerl.datasets.transforms import prune_region
 from activerl.datasets.transitions import Transitions
 from activerl.tasks import get_task
+from activerl.tasks.dataset_store import load_or_generate
 from activerl.tasks.maze2d import Maze2dEnv, Maze2dTask
 
 DATASET_ID = "activerl/test-medium-v0"
@@ -160,3 +163,29 @@ def test_stale_cache_is_reported(tmp_path):
     _write(t, tmp_path, dataset_id=task.full_dataset_id, overwrite=True, metadata=meta)
     with pytest.raises(ValueError, match="generator_version"):
         Maze2dTask("umaze", num_samples=1000, seed=0, data_root=tmp_path).full_dataset()
+
+
+def test_two_processes_needing_one_dataset_generate_it_once(small, tmp_path):
+    # Two sweeps on tasks of one maze both need its full dataset: one generates, the other waits
+    # on the lock and reads what was written (each thread opens the lock file itself, as a second
+    # process would).
+    calls, results = [], []
+
+    def generate():
+        calls.append(1)
+        time.sleep(0.3)  # long enough for the other thread to reach the lock
+        return small
+
+    def write(t, dataset_id, metadata):
+        _write(t, tmp_path, dataset_id=dataset_id, metadata=metadata)
+
+    def need():
+        results.append(load_or_generate(DATASET_ID, tmp_path, {"kind": "test"}, "test", generate, write))
+
+    threads = [threading.Thread(target=need) for _ in range(2)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert len(calls) == 1 and len(results) == 2
+    assert {transitions_digest(t) for t in results} == {transitions_digest(small)}
