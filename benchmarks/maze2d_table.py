@@ -19,6 +19,9 @@ of a task and seed. Runs that would duplicate another run exactly are not repeat
 `active-var`: the mean squared pairwise distance is 2K/(K-1) times the variance, and the agent
 uses uncertainties only through argmaxes and a percentile threshold of its own scores, so the
 two runs are the same run (checked: every epoch-1 figure equal, the threshold 2.5x at K = 5).
+And a run whose config equals a finished run's but for its names is not run but recorded as that
+run (`same_as.json`, activerl/experiment/sweep.py): I+P under y25k-noterm (rho starts, the
+policy's noise, no early stop) is finetune+y25k.
 
 The comparison to read is the `y25k` variant (the paper's Y = 25,000 learner steps per epoch):
 under the `cpu` preset's Y = 5,000 finetune cannot use its data and stays at the offline level

@@ -159,6 +159,14 @@ class ExperimentConfig:
         return self._cache_key(model=self.model, config=key_dict(self.model_config),
                                steps=self.model_fit_steps)
 
+    def behaviour_key(self) -> str:
+        """A short hash of everything the run does. Two configs with equal keys make the same run
+        bit for bit (the loop reads nothing else, and is seeded), whatever their `method` and
+        `variant` are called: I+P without the early stop is finetune, active-max is active."""
+        m = get_method(self.method)
+        spec = {k: v for k, v in key_dict(self).items() if k not in ("method", "variant")}
+        return self._cache_key(config=spec, collects=m.collects, offline_data=m.offline_data)
+
     def artefact_key(self, config) -> str:
         """A short hash of what another offline artefact (built from `config`) depends on."""
         return self._cache_key(config=key_dict(config))

@@ -12,6 +12,8 @@
         checkpoint/LATEST      name of the newest complete checkpoint directory
         checkpoint/epoch_XXX/  learner, model, buffer, state.json
         figures/
+        same_as.json           instead of metrics and collected data: the run made by the same
+                               config under another name (`sweep.find_same_run`), which stands for it
     <runs>/<task>/_offline/learner-<name>-<hash>/   offline learner + its evaluation + machine.json
     <runs>/<task>/_offline/model-<name>-<hash>/     offline uncertainty model
 
@@ -72,6 +74,7 @@ class RunDir:
         self.collected_dir = self.root / "collected"
         self.checkpoint_dir = self.root / "checkpoint"
         self.figures_dir = self.root / "figures"
+        self.same_as_path = self.root / "same_as.json"
 
     # --- config ---
     def write_config(self, config_dict: dict) -> None:
@@ -79,6 +82,22 @@ class RunDir:
 
     def read_config(self) -> dict:
         return read_json(self.config_path)
+
+    # --- a run that is another run under a second name ---
+    def write_same_as(self, other: Path, why: str) -> None:
+        """Record that the run `other` (a run directory) is this run, bit for bit."""
+        rel = Path(*[".."] * 2, Path(other).resolve().relative_to(self.root.resolve().parents[1]))
+        atomic_write_json(self.same_as_path, {"run": rel.as_posix(), "why": why})
+
+    def same_as(self) -> Path | None:
+        """The run directory that stands for this one, if this one is an alias (and has no metrics)."""
+        if self.metrics_path.exists() or not self.same_as_path.exists():
+            return None
+        target = (self.root / read_json(self.same_as_path)["run"]).resolve()
+        if not (target / "metrics.jsonl").is_file():
+            raise FileNotFoundError(f"{self.same_as_path}: field `run` names {target}, which holds no "
+                                    "metrics.jsonl")
+        return target
 
     # --- metrics ---
     def read_metrics(self) -> list[dict]:

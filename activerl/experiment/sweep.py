@@ -1,6 +1,12 @@
 """Run many experiments one after the other, resumably: finished runs are skipped, unfinished
 ones resumed from their last epoch checkpoint, and a time budget stops the sweep between runs.
-The benchmark scripts that reproduce the paper's tables are sweeps."""
+The benchmark scripts that reproduce the paper's tables are sweeps.
+
+A config that makes exactly the run of another finished one (`ExperimentConfig.behaviour_key`:
+I+P without the early stop is finetune) is not run again: its directory gets its config and a
+`same_as.json` naming that run, which the report reads in its place. Checked on
+maze2d-large-easy seed 0: I+P+y25k-noterm, run on a later machine, equalled finetune+y25k in every
+figure of every epoch (benchmarks/RESULTS.md, session 19)."""
 
 from __future__ import annotations
 
@@ -18,9 +24,26 @@ from activerl.experiment.run_dir import RunDir, run_path_for
 def is_complete(runs_dir: str | Path, cfg: ExperimentConfig) -> bool:
     """True when the run directory's metrics reach the config's last epoch."""
     run = RunDir(run_path_for(runs_dir, cfg))
-    metrics = run.read_metrics() if run.metrics_path.exists() else []
+    metrics = RunDir(run.same_as() or run.root).read_metrics()
     expected = cfg.epochs if cfg.total_budget else 0
     return bool(metrics) and metrics[-1]["epoch"] == expected
+
+
+def find_same_run(runs_dir: str | Path, cfg: ExperimentConfig) -> Path | None:
+    """A complete run of `cfg`'s task under `runs_dir`, other than `cfg`'s own, that `cfg` would
+    repeat exactly; None if there is none."""
+    key, own = cfg.behaviour_key(), run_path_for(runs_dir, cfg)
+    for config_path in sorted((Path(runs_dir) / cfg.task).glob("*/seed*/config.json")):
+        run = RunDir(config_path.parent)
+        if run.root == own or run.same_as_path.exists():
+            continue
+        try:
+            other = ExperimentConfig.from_dict(run.read_config())
+        except (ValueError, TypeError, KeyError):
+            continue  # written by an older schema: not comparable, so not taken for this run
+        if other.behaviour_key() == key and is_complete(runs_dir, other):
+            return run.root
+    return None
 
 
 def add_sweep_arguments(parser: argparse.ArgumentParser, runs_dir: str) -> None:
@@ -42,10 +65,20 @@ def run_sweep(configs: list[ExperimentConfig], runs_dir: str | Path, time_budget
     for cfg in configs:
         label = f"{cfg.task} {cfg.run_name} seed {cfg.seed}"
         done = is_complete(runs_dir, cfg)
-        if dry_run:
-            log(f"{'done' if done else 'todo'}  {label}")
-            continue
         if done:
+            if dry_run:
+                log(f"done  {label}")
+            continue
+        run = RunDir(run_path_for(runs_dir, cfg))
+        same = None if run.metrics_path.exists() else find_same_run(runs_dir, cfg)  # begun: resume it
+        if same is not None:
+            log(f"same  {label} = {same.parent.name} seed {cfg.seed} (not run again)")
+            if not dry_run:
+                run.write_config(cfg.to_dict())
+                run.write_same_as(same, why="the same config apart from its method and variant names")
+            continue
+        if dry_run:
+            log(f"todo  {label}")
             continue
         if time_budget_min is not None and time.time() - t0 > 60 * time_budget_min:
             log(f"time budget of {time_budget_min} min spent; stopping before {label}")

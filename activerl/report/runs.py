@@ -36,14 +36,18 @@ class RunRecord:
 
 
 def find_runs(root: str | Path) -> list[RunRecord]:
-    """Every directory under `root` holding a config.json and a metrics.jsonl."""
+    """Every directory under `root` holding a config.json and a metrics.jsonl, or a config.json and
+    a same_as.json: a run that is another under a second name, read from that run's directory."""
     root = Path(root)
     if not root.exists():
         raise FileNotFoundError(f"runs directory {root} does not exist")
     runs = []
     for config_path in sorted(root.rglob("config.json")):
         run = RunDir(config_path.parent)
-        if "_offline" in config_path.parts or not run.metrics_path.exists():
+        if "_offline" in config_path.parts:
+            continue
+        run = RunDir(run.same_as() or run.root)
+        if not run.metrics_path.exists():
             continue
         try:
             config = json.loads(config_path.read_text())

@@ -8,7 +8,7 @@ import pytest
 from activerl.experiment.config import ExperimentConfig, make_config
 from activerl.experiment.loop import run_experiment
 from activerl.experiment.progress import NullProgress
-from activerl.experiment.run_dir import RunDir, run_path
+from activerl.experiment.run_dir import RunDir, run_path, run_path_for
 
 TINY = dict(epochs=2, steps_per_epoch=150, offline_steps=60, learner_steps_per_epoch=40, model_fit_steps=40,
             model_refit_steps=20, eval_episodes=2, num_samples=4000, train_chunk=20)
@@ -142,6 +142,35 @@ def test_sweep_skips_finished_runs_and_respects_its_time_budget(straight, tmp_pa
     assert run_sweep([cfg], root, dry_run=True, log=lines.append) == 0 and lines[-1].startswith("done")
     assert run_sweep([cfg], tmp_path, time_budget_min=-1, log=lines.append) == 0
     assert "time budget" in lines[-1] and not any(tmp_path.iterdir())
+
+
+def test_a_run_under_a_second_name_is_not_run_again(straight, tmp_path):
+    import shutil
+
+    from activerl.collect.config import NO_EARLY_STOP
+    from activerl.experiment.sweep import find_same_run, is_complete, run_sweep
+    from activerl.report.runs import find_runs
+
+    cfg, shared_root, metrics = straight
+    root = shutil.copytree(shared_root, tmp_path / "runs")
+    # Which configs make the same run: the names do not count, every behaviour field does.
+    assert tiny_config("active-max").behaviour_key() == cfg.behaviour_key()
+    assert tiny_config("I+P", agent_overrides=NO_EARLY_STOP).behaviour_key() \
+        == tiny_config("finetune").behaviour_key()
+    assert tiny_config("I+P").behaviour_key() != tiny_config("finetune").behaviour_key()
+    assert tiny_config("active", epochs=3).behaviour_key() != cfg.behaviour_key()
+    assert tiny_config("active-min").behaviour_key() != cfg.behaviour_key()
+
+    alias = tiny_config("active-max")
+    assert not is_complete(root, alias) and find_same_run(root, alias) == run_path_for(root, cfg)
+    lines = []
+    assert run_sweep([alias], root, dry_run=True, log=lines.append) == 0 and lines[-1].startswith("same")
+    assert not run_path_for(root, alias).exists()  # a dry run writes nothing
+    assert run_sweep([alias], root, log=lines.append) == 0  # nothing trained
+    assert is_complete(root, alias) and not (run_path_for(root, alias) / "metrics.jsonl").exists()
+    [record] = [r for r in find_runs(root) if r.method == "active-max"]
+    assert record.metrics == tuple(metrics) and record.path == run_path_for(root, cfg)
+    assert find_same_run(root, tiny_config("active-min")) is None
 
 
 def test_every_learner_field_keys_the_offline_phase():
