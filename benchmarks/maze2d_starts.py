@@ -1,0 +1,101 @@
+"""Where a maze2d run's collected trajectories started, and which starts found the reward.
+
+Reads only a run directory's `config.json` and `collected/epoch_*.json` (committed with every
+benchmark run), so it works on a clean clone. For each run it prints how far the starts lay
+from the goal (in maze cells along the corridors), how fast the ball moved at the start,
+how many starts fell in the pruned region, and the reward the trajectories collected by
+start distance: the check of whether a start rule spends its budget where the reward is.
+
+    python benchmarks/maze2d_starts.py benchmarks/runs/maze2d/maze2d-large-hard/td3bc-finetune+y25k/seed2 \
+        benchmarks/runs/maze2d/maze2d-large-hard/td3bc-active+y25k-noterm/seed2
+    python benchmarks/maze2d_starts.py RUN_DIR ... --json starts.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from activerl.datasets.maze_expert import plan_cells
+from activerl.experiment.run_dir import RunDir
+from activerl.files import atomic_write_json, read_json
+from activerl.tasks.registry import get_task
+
+# Start distance bins (maze cells to the goal cell): at the goal, near it, far from it.
+DISTANCE_BINS = ((0, 2), (3, 5), (6, 10**6))
+
+
+def goal_distance_cells(layout, xy: np.ndarray) -> np.ndarray:
+    """Moves along the free cells from each (x, y)'s cell to the goal cell (0 in the goal cell)."""
+    goal = tuple(int(v) for v in layout.goal_cell)
+    cache: dict[tuple[int, int], int] = {}
+    out = np.empty(len(xy), np.int64)
+    for k, cell in enumerate(layout.xy_to_cell(xy)):
+        c = (int(cell[0]), int(cell[1]))
+        if c not in cache:
+            cache[c] = 0 if c == goal else len(plan_cells(layout, c, goal))
+        out[k] = cache[c]
+    return out
+
+
+def start_summary(run_root: Path) -> dict:
+    run = RunDir(run_root)
+    if run.same_as() is not None:
+        run = RunDir(run.same_as())
+    cfg = read_json(run.root / "config.json")
+    if not str(cfg["task"]).startswith("maze2d"):
+        raise ValueError(f"{run.root / 'config.json'}: task {cfg['task']!r} is not a maze2d task")
+    files = sorted((run.root / "collected").glob("epoch_*.json"))
+    if not files:
+        raise FileNotFoundError(f"{run.root / 'collected'}: no epoch_*.json (a run without collection?)")
+    trajectories = [t for f in files for t in read_json(f)["trajectories"]]
+    task = get_task(cfg["task"])
+    obs = np.array([t["start_observation"] for t in trajectories], np.float64)
+    returns = np.array([t["episode_return"] for t in trajectories], np.float64)
+    dist = goal_distance_cells(task.layout, obs[:, :2])
+    speed = np.hypot(obs[:, 2], obs[:, 3])
+    pruned = np.asarray(task.inside_region(obs.astype(np.float32)), bool)
+    bins = []
+    for lo, hi in DISTANCE_BINS:
+        m = (dist >= lo) & (dist <= hi)
+        bins.append({"cells": [lo, hi], "starts": int(m.sum()), "share": float(m.mean()),
+                     "rewarded": int((returns[m] > 0).sum()), "reward": float(returns[m].sum())})
+    return {"run": str(run.root), "task": cfg["task"], "run_name": run.root.parent.name,
+            "seed": int(cfg["seed"]), "trajectories": len(trajectories),
+            "median_goal_cells": float(np.median(dist)), "median_start_speed": float(np.median(speed)),
+            "pruned_share": float(pruned.mean()), "rewarded": int((returns > 0).sum()),
+            "reward": float(returns.sum()), "bins": bins}
+
+
+def format_row(s: dict) -> str:
+    cells = " | ".join(f"{b['starts']} ({100 * b['share']:.0f}%), {b['reward']:.0f}" for b in s["bins"])
+    return (f"| {s['run_name']} s{s['seed']} | {s['trajectories']} | {s['median_goal_cells']:.0f} | "
+            f"{s['median_start_speed']:.2f} | {100 * s['pruned_share']:.0f}% | {cells} | "
+            f"{s['rewarded']} | {s['reward']:.0f} |")
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("run_dirs", type=Path, nargs="+", help="maze2d run directories with collected/")
+    p.add_argument("--json", type=Path, help="also write the summaries here")
+    args = p.parse_args()
+    try:
+        rows = [start_summary(d) for d in args.run_dirs]
+    except (FileNotFoundError, ValueError) as e:
+        sys.exit(str(e))
+    bins = " | ".join(f"starts {lo}-{hi if hi < 10**6 else ''} cells, reward" for lo, hi in DISTANCE_BINS)
+    print(f"| run | trajectories | median cells to goal | median start speed | in pruned region | {bins} "
+          f"| rewarded trajectories | reward |")
+    print("|---" * (7 + len(DISTANCE_BINS)) + "|")
+    for s in rows:
+        print(format_row(s))
+    if args.json:
+        atomic_write_json(args.json, rows)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,59 @@
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from activerl.tasks.registry import get_task
+
+
+@pytest.fixture(scope="module")
+def starts():
+    path = Path(__file__).parents[2] / "benchmarks" / "maze2d_starts.py"
+    spec = importlib.util.spec_from_file_location("maze2d_starts", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_goal_distance_counts_moves_along_the_corridors(starts):
+    layout = get_task("maze2d-large-hard").layout
+    goal = np.array(layout.goal_cell)
+    free = set(layout.free_cells)
+    neighbour = next(tuple(goal + d) for d in ((0, 1), (0, -1), (1, 0), (-1, 0)) if tuple(goal + d) in free)
+    xy = layout.cell_to_xy(np.array([goal, neighbour]))
+    assert list(starts.goal_distance_cells(layout, xy)) == [0, 1]
+    # the farthest free cell is farther along the corridors than in a straight line
+    far = max(free, key=lambda c: abs(c[0] - goal[0]) + abs(c[1] - goal[1]))
+    assert starts.goal_distance_cells(layout, layout.cell_to_xy(np.array([far])))[0] >= \
+        abs(far[0] - goal[0]) + abs(far[1] - goal[1])
+
+
+def _trajectory(obs, ret):
+    return {"start_observation": list(obs), "episode_return": ret, "length": 10}
+
+
+def test_start_summary_bins_starts_and_their_reward(starts, tmp_path):
+    task = get_task("maze2d-large-hard")
+    layout = task.layout
+    at_goal = [*layout.cell_to_xy(np.array(layout.goal_cell)), 3.0, 4.0]  # speed 5
+    far_cell = max(layout.free_cells, key=lambda c: len(starts.plan_cells(layout, c, layout.goal_cell))
+                   if c != layout.goal_cell else 0)
+    far = [*layout.cell_to_xy(np.array(far_cell)), 0.0, 0.0]
+    run = tmp_path / "maze2d-large-hard" / "td3bc-active" / "seed3"
+    (run / "collected").mkdir(parents=True)
+    (run / "config.json").write_text(json.dumps({"task": "maze2d-large-hard", "seed": 3}))
+    trajectories = [_trajectory(at_goal, 7.0), _trajectory(far, 0.0), _trajectory(far, 0.0)]
+    (run / "collected" / "epoch_001.json").write_text(json.dumps({"epoch": 1, "trajectories": trajectories}))
+    s = starts.start_summary(run)
+    assert s["trajectories"] == 3 and s["rewarded"] == 1 and s["reward"] == 7.0
+    assert s["bins"][0]["starts"] == 1 and s["bins"][0]["reward"] == 7.0
+    assert s["bins"][-1]["starts"] == 2 and s["bins"][-1]["reward"] == 0.0
+    assert s["median_start_speed"] == 0.0 and s["seed"] == 3
+
+
+def test_start_summary_names_a_run_without_collection(starts, tmp_path):
+    (tmp_path / "config.json").write_text(json.dumps({"task": "maze2d-large-hard", "seed": 0}))
+    with pytest.raises(FileNotFoundError, match="collected"):
+        starts.start_summary(tmp_path)
