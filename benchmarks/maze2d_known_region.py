@@ -1,0 +1,133 @@
+"""How fast an active maze2d run's uncertainty model comes to call the pruned region known.
+
+Two readings:
+
+- from the committed `collected/epoch_*.json` alone (works on a clean clone): per epoch, the
+  median over trajectories of (candidates' median uncertainty / threshold) and of (candidates'
+  max / threshold). A ratio near 1 means the N candidates drawn from rho-hat are no more
+  uncertain than the agent's own data, so the active start has nothing left to choose between;
+- with `--model` (a model checkpoint, e.g. the offline cache or `checkpoint/epoch_016/model.msgpack`)
+  and optionally `--buffer` (that checkpoint's replay buffer, for the threshold): the share of
+  rho-hat's states in the pruned and in the known region whose uncertainty is below the
+  threshold (60th percentile of the agent's own data, as `ActiveAgent.fit_threshold`), and an
+  uncertainty map (`--figure`).
+
+    python benchmarks/maze2d_known_region.py benchmarks/runs/maze2d/maze2d-large-hard/td3bc-active+y25k/seed0
+    C=benchmarks/runs/maze2d/maze2d-large-hard/td3bc-active+y25k-noterm/seed2/checkpoint/epoch_016
+    python benchmarks/maze2d_known_region.py maze2d-large-hard --model $C/model.msgpack --buffer $C/buffer.npz
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
+
+import numpy as np  # noqa: E402
+
+from activerl.experiment.run_dir import RunDir  # noqa: E402
+from activerl.files import read_json  # noqa: E402
+
+THRESHOLD_PERCENTILE = 60.0  # AgentConfig.threshold_percentile's default
+SAMPLE = 20_000  # states scored per set (AgentConfig.threshold_sample_size)
+
+
+def candidate_ratios(run_root: Path) -> list[tuple[int, float, float, int]]:
+    """Per epoch: (epoch, median candidates-median / threshold, median candidates-max / threshold,
+    trajectories). Reads `collected/epoch_*.json` only."""
+    run = RunDir(run_root)
+    if run.same_as() is not None:
+        run = RunDir(run.same_as())
+    files = sorted((run.root / "collected").glob("epoch_*.json"))
+    if not files:
+        raise FileNotFoundError(f"{run.root / 'collected'}: no epoch_*.json")
+    rows = []
+    for f in files:
+        record = read_json(f)
+        tr = [t for t in record["trajectories"] if t.get("candidates_median_uncertainty") is not None]
+        if not tr:
+            raise ValueError(f"{f}: no trajectory has `candidates_median_uncertainty` (a run from rho?)")
+        med = np.median([t["candidates_median_uncertainty"] / t["threshold"] for t in tr])
+        top = np.median([t["candidates_max_uncertainty"] / t["threshold"] for t in tr])
+        rows.append((int(record["epoch"]), float(med), float(top), len(tr)))
+    return rows
+
+
+def known_shares(task_name: str, model_path: Path, buffer_path: Path | None, figure: Path | None,
+                 seed: int = 0) -> dict:
+    """Threshold and the share of rho-hat's states below it, in and out of the pruned region."""
+    import jax  # noqa: PLC0415 (the collected-only reading needs no JAX)
+    import jax.numpy as jnp  # noqa: PLC0415
+
+    from activerl.datasets.replay_buffer import ReplayBuffer  # noqa: PLC0415
+    from activerl.tasks.registry import get_task  # noqa: PLC0415
+    from activerl.uncertainty import get_uncertainty_model  # noqa: PLC0415
+
+    task = get_task(task_name)
+    if getattr(task, "region", None) is None:
+        raise ValueError(f"task {task_name!r} has no pruned region to test")
+    model = get_uncertainty_model("representation")
+    state = model.load(model_path)
+    score = jax.jit(lambda o: model.state_uncertainty(state, o))
+    chunk = 8192
+
+    def uncertainty(obs: np.ndarray) -> np.ndarray:
+        out = []
+        for i in range(0, len(obs), chunk):  # fixed-size chunks: one compilation
+            block = np.zeros((chunk, obs.shape[1]), np.float32)
+            block[:len(obs[i:i + chunk])] = obs[i:i + chunk]
+            out.append(np.asarray(score(jnp.asarray(block)))[:len(obs[i:i + chunk])])
+        return np.concatenate(out)
+
+    rng = np.random.default_rng(seed)
+
+    def sample(obs: np.ndarray) -> np.ndarray:
+        return obs[rng.choice(len(obs), size=min(SAMPLE, len(obs)), replace=False)]
+
+    own = ReplayBuffer.load(buffer_path).observations if buffer_path else task.offline_dataset().observations
+    threshold = float(np.percentile(uncertainty(sample(own)), THRESHOLD_PERCENTILE))
+    pool = task.candidate_pool().observations
+    inside = np.asarray(task.inside_region(pool), bool)
+    shares = {}
+    for name, obs in (("known region", pool[~inside]), ("pruned region", pool[inside])):
+        u = uncertainty(sample(obs))
+        shares[name] = {"below_threshold": float((u < threshold).mean()), "median_over_threshold":
+                        float(np.median(u) / threshold)}
+    if figure is not None:
+        from activerl.report.uncertainty_map import uncertainty_map  # noqa: PLC0415
+        uncertainty_map(task, model, state, figure, title=f"{task_name}: {model_path.parent.name} model "
+                        f"(threshold {threshold:.1f}), state uncertainty at zero velocity")
+    return {"threshold": threshold, "shares": shares}
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("target", help="a run directory (collected/ reading) or, with --model, a maze2d task name")
+    p.add_argument("--model", type=Path, help="a representation-model checkpoint (model.msgpack)")
+    p.add_argument("--buffer", type=Path, help="the replay buffer whose states set the threshold "
+                   "(default: the task's offline data)")
+    p.add_argument("--figure", type=Path, help="also draw the model's uncertainty map here (PNG)")
+    args = p.parse_args()
+    try:
+        if args.model is None:
+            print("| epoch | trajectories | candidates' median / threshold | candidates' max / threshold |")
+            print("|---|---|---|---|")
+            for epoch, med, top, n in candidate_ratios(Path(args.target)):
+                print(f"| {epoch} | {n} | {med:.2f} | {top:.2f} |")
+            return 0
+        r = known_shares(args.target, args.model, args.buffer, args.figure)
+    except (FileNotFoundError, ValueError, KeyError) as e:
+        sys.exit(str(e))
+    print(f"threshold {r['threshold']:.2f} ({THRESHOLD_PERCENTILE:.0f}th percentile of "
+          f"{'the buffer' if args.buffer else 'the offline data'})")
+    for name, s in r["shares"].items():
+        print(f"  rho-hat states in the {name}: {100 * s['below_threshold']:.1f}% below the threshold, "
+              f"median uncertainty {s['median_over_threshold']:.2f} x threshold")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
