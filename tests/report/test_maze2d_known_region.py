@@ -1,0 +1,37 @@
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+
+@pytest.fixture(scope="module")
+def known():
+    path = Path(__file__).parents[2] / "benchmarks" / "maze2d_known_region.py"
+    spec = importlib.util.spec_from_file_location("maze2d_known_region", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _epoch(tmp_path, epoch, trajectories):
+    (tmp_path / "collected").mkdir(exist_ok=True)
+    (tmp_path / "collected" / f"epoch_{epoch:03d}.json").write_text(
+        json.dumps({"epoch": epoch, "trajectories": trajectories}))
+
+
+def test_candidate_ratios_are_per_epoch_medians_over_trajectories(known, tmp_path):
+    t = lambda med, top, thr: {"candidates_median_uncertainty": med, "candidates_max_uncertainty": top,  # noqa: E731
+                               "threshold": thr}
+    _epoch(tmp_path, 1, [t(30.0, 60.0, 2.0), t(20.0, 80.0, 2.0), t(40.0, 100.0, 2.0)])
+    _epoch(tmp_path, 2, [t(2.0, 4.0, 2.0), t(1.0, 2.0, 2.0)])
+    rows = known.candidate_ratios(tmp_path)
+    assert rows[0] == (1, 15.0, 40.0, 3)
+    assert rows[1] == (2, 0.75, 1.5, 2)
+
+
+def test_candidate_ratios_refuse_a_run_that_started_from_rho(known, tmp_path):
+    _epoch(tmp_path, 1, [{"candidates_median_uncertainty": None, "candidates_max_uncertainty": None,
+                          "threshold": 1.0}])
+    with pytest.raises(ValueError, match="epoch_001.json"):
+        known.candidate_ratios(tmp_path)
