@@ -1,16 +1,11 @@
-import importlib.util
-from pathlib import Path
-
 import pytest
+
+from tests.benchmark_scripts import load_benchmark
 
 
 @pytest.fixture(scope="module")
 def table():
-    path = Path(__file__).parents[2] / "benchmarks" / "locomotion_table.py"
-    spec = importlib.util.spec_from_file_location("locomotion_table", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("locomotion_table")
 
 
 @pytest.mark.parametrize("variant, learner, method, expected", [

@@ -1,17 +1,13 @@
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
+
+from tests.benchmark_scripts import load_benchmark
 
 
 @pytest.fixture(scope="module")
 def known():
-    path = Path(__file__).parents[2] / "benchmarks" / "maze2d_known_region.py"
-    spec = importlib.util.spec_from_file_location("maze2d_known_region", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("maze2d_known_region")
 
 
 def _epoch(tmp_path, epoch, trajectories):

@@ -1,20 +1,15 @@
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from activerl.tasks.registry import get_task
+from tests.benchmark_scripts import load_benchmark
 
 
 @pytest.fixture(scope="module")
 def starts():
-    path = Path(__file__).parents[2] / "benchmarks" / "maze2d_starts.py"
-    spec = importlib.util.spec_from_file_location("maze2d_starts", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("maze2d_starts")
 
 
 def test_goal_distance_counts_moves_along_the_corridors(starts):
