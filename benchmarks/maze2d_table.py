@@ -21,7 +21,8 @@ uses uncertainties only through argmaxes and a percentile threshold of its own s
 two runs are the same run (checked: every epoch-1 figure equal, the threshold 2.5x at K = 5).
 And a run whose config equals a finished run's but for its names is not run but recorded as that
 run (`same_as.json`, activerl/experiment/sweep.py): I+P under y25k-noterm (rho starts, the
-policy's noise, no early stop) is finetune+y25k.
+policy's noise, no early stop) is finetune+y25k. The ablations add D+U (our extension: a random
+one of the candidates drawn from rho-hat, not the most uncertain; activerl/experiment/methods.py).
 
 The comparison to read is the `y25k` variant (the paper's Y = 25,000 learner steps per epoch):
 under the `cpu` preset's Y = 5,000 finetune cannot use its data and stays at the offline level
@@ -106,7 +107,7 @@ PARTS = {
              for learner, m in (("td3bc", "offline"), ("bc", "offline"), ("td3bc", "finetune"),
                                 ("td3bc", "active"), ("td3bc", "rnd"))],
     "ablations": [(t, "td3bc", m, v) for t in ABLATION_TASKS for v in ABLATION_VARIANTS
-                  for m in ("I+R", "I+P", "I+U", "A+R", "A+P")],
+                  for m in ("I+R", "I+P", "I+U", "A+R", "A+P", "D+U")],
     "metrics": [(t, "td3bc", f"active-{m}", v) for t in MAIN_TASKS for v in ABLATION_VARIANTS
                 for m in ("var", "min")],
     "variants": [(t, "td3bc", m, v) for t in MAIN_TASKS for v in VARIANTS

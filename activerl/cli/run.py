@@ -13,7 +13,7 @@ class RunArgs:
     """Run the offline phase (cached) and the active epochs of one method on one task."""
 
     task: str  # e.g. maze2d-large-hard (`activerl data list` shows them all)
-    method: str = "active"  # offline, finetune, rnd, active, I+R..A+U, active-{max,mean,min,var},
+    method: str = "active"  # offline, finetune, rnd, active, I+R..A+U, D+R..D+U, active-{max,mean,min,var},
     # restricted; online-td3 and online-active (no offline data: use protocol online)
     learner: str = "td3bc"  # td3bc, iql, cql, bc
     seeds: tuple[int, ...] = (0,)  # one run per seed, one after the other

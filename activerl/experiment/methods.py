@@ -8,6 +8,7 @@
 | active (= A+U)  | active   | uncertainty           | uncertainty      | representation |
 | I+R / I+P / I+U | rho      | random / policy / unc.| uncertainty      | representation |
 | A+R / A+P / A+U | active   | random / policy / unc.| uncertainty      | representation |
+| D+R / D+P / D+U | random   | random / policy / unc.| uncertainty      | representation |
 | active-<metric> | as active, with the ensemble's metric max / mean / min / var           |
 | restricted      | reach    | uncertainty           | uncertainty      | representation |
 | online-td3      | rho      | policy + noise        | horizon          | representation |
@@ -28,6 +29,11 @@ to the environment, not to the agent's data. The paper updates after every trans
 once, ActiveRL 5 times. Here an epoch collects X transitions and then trains
 Y = `updates_per_transition` * X steps, which approximates that loop with the same update
 ratio (the policy is only refreshed every X steps; run with protocol `online`, X = 1000).
+
+`D+*` is our extension of the start ablation: the start is a uniformly random one of the N
+candidates drawn from rho-hat (states of the full dataset), where `A` takes the most uncertain one
+and `I` resets from rho. D against A isolates the uncertainty choice; D against I, where the
+starts come from (dataset states, moving at the data's speed, against rho's resets at rest).
 
 Note: the paper does not say how the ablations terminate; here all six keep the uncertainty
 threshold of the full method, so only the named component changes. Under `finetune` and
@@ -84,7 +90,7 @@ def _build() -> dict[str, Method]:
         "online-active": Method("online-active", True, offline_data=False, updates_per_transition=5,
                                 learner_defaults=ONLINE_TD3),
     }
-    for s_code, start in (("I", "rho"), ("A", "active")):
+    for s_code, start in (("I", "rho"), ("A", "active"), ("D", "random")):
         for p_code, exploration in (("R", "random"), ("P", "policy"), ("U", "uncertainty")):
             name = f"{s_code}+{p_code}"
             methods[name] = Method(name, True, start=start, exploration=exploration)

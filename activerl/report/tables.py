@@ -202,7 +202,7 @@ def iqm_table(grouped: dict, key: str = "score_mean", which: str = "final") -> s
 
 
 _ORDER = ["bc-offline", "offline", "finetune", "rnd", "active", "I+R", "I+P", "I+U", "A+R", "A+P", "A+U",
-          "active-var", "active-mean", "active-min", "active-max", "restricted",
+          "D+R", "D+P", "D+U", "active-var", "active-mean", "active-min", "active-max", "restricted",
           "online-td3", "online-active"]
 
 

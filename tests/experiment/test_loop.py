@@ -160,6 +160,9 @@ def test_a_run_under_a_second_name_is_not_run_again(straight, tmp_path):
     assert tiny_config("I+P").behaviour_key() != tiny_config("finetune").behaviour_key()
     assert tiny_config("active", epochs=3).behaviour_key() != cfg.behaviour_key()
     assert tiny_config("active-min").behaviour_key() != cfg.behaviour_key()
+    # D+U starts at a random candidate: neither A+U's most uncertain one nor I+U's reset from rho
+    assert tiny_config("D+U").agent.start == "random"
+    assert len({tiny_config(m).behaviour_key() for m in ("D+U", "A+U", "I+U")}) == 3
 
     alias = tiny_config("active-max")
     assert not is_complete(root, alias) and find_same_run(root, alias) == run_path_for(root, cfg)
