@@ -35,7 +35,7 @@ candidates drawn from rho-hat (states of the full dataset), where `A` takes the 
 and `I` resets from rho. D against A isolates the uncertainty choice; D against I, where the
 starts come from (dataset states, moving at the data's speed, against rho's resets at rest).
 
-Note: the paper does not say how the ablations terminate; here all six keep the uncertainty
+Note: the paper does not say how the ablations terminate; here all nine keep the uncertainty
 threshold of the full method, so only the named component changes. Under `finetune` and
 `rnd` the model is only used to log how novel the collected states were.
 """
