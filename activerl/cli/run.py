@@ -35,6 +35,7 @@ class RunArgs:
     max_trajectory_steps: int | None = None  # override the per-trajectory cap
     # override beta: uncertainty (paper), uncertainty-unrewarded, uncertainty-until-reward, horizon
     termination: str | None = None
+    start_at_rest: bool | None = None  # active/random starts: zero the candidates' velocities (maze2d)
     reach_tolerance: float | None = None  # restricted: override the travel tolerance (maze: (x, y) units)
     reach_max_steps: int | None = None  # restricted: override the travel-step cap
     learner_set: tuple[str, ...] = ()  # learner config fields, FIELD=VALUE (e.g. critic_layer_norm=true)
@@ -47,7 +48,7 @@ class RunArgs:
 TOP_LEVEL = ("epochs", "steps_per_epoch", "offline_steps", "learner_steps_per_epoch", "model_fit_steps",
              "model_refit_steps", "eval_episodes", "num_samples", "learner_online_fraction", "variant")
 AGENT_LEVEL = ("epsilon", "noise_scale", "threshold_percentile", "max_trajectory_steps", "termination",
-               "reach_tolerance", "reach_max_steps")
+               "start_at_rest", "reach_tolerance", "reach_max_steps")
 
 
 def _parse_value(raw: str, default, flag: str, name: str):

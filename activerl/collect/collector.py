@@ -63,6 +63,8 @@ class Collector:
             if agent.config.start == "rho":
                 return obs, None, None, None
         sims, cand_obs = self.task.candidate_states(agent.rng, agent.config.num_candidates)
+        if agent.config.start_at_rest:
+            sims, cand_obs = self.task.at_rest(sims, cand_obs)
         scores = agent.state_uncertainties(cand_obs)
         index = agent.propose_start(cand_obs)
         if agent.config.start == "reach":

@@ -23,6 +23,9 @@ class AgentConfig:
     start: str = "active"
     # N: candidate initial states drawn from rho-hat for each trajectory.
     num_candidates: int = 20
+    # "active" / "random" only: set the candidates' velocities to zero before scoring and starting
+    # (rho-hat's states move at the data's speed, rho's resets are at rest; our diagnostic, maze2d).
+    start_at_rest: bool = False
     # pi: "uncertainty" = epsilon-greedy uncertainty exploration (the paper); "policy" = the
     # offline policy with its algorithm's usual exploration noise; "random" = uniform actions.
     exploration: str = "uncertainty"
@@ -72,6 +75,8 @@ class AgentConfig:
             raise ValueError(
                 f"unknown termination {self.termination!r}; known: {', '.join(TERMINATION_RULES)}"
             )
+        if self.start_at_rest and self.start not in ("active", "random"):
+            raise ValueError(f"`start_at_rest` needs start 'active' or 'random', actually: {self.start!r}")
         if not 0.0 <= self.epsilon <= 1.0:
             raise ValueError(f"Expect `epsilon` in [0, 1], actually: {self.epsilon}")
         if self.num_candidates < 1:

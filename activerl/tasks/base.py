@@ -70,6 +70,11 @@ class Task(abc.ABC):
         idx = rng.integers(0, len(pool), size=n)
         return pool.sim_states[idx], pool.observations[idx]
 
+    def at_rest(self, sim_states: np.ndarray, observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The same candidates with every velocity set to zero (AgentConfig.start_at_rest), for a
+        task whose state says where the velocities are; others cannot."""
+        raise NotImplementedError(f"task {self.name!r} cannot start its candidates at rest")
+
     @property
     @abc.abstractmethod
     def reference_returns(self) -> ReferenceReturns:

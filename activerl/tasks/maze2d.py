@@ -225,6 +225,13 @@ class Maze2dTask(Task):
     def candidate_pool(self) -> Transitions:
         return self.full_dataset()
 
+    def at_rest(self, sim_states: np.ndarray, observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Zero the (vx, vy) of sim states [qpos, qvel] and observations [x, y, vx, vy]."""
+        sims, obs = np.array(sim_states, copy=True), np.array(observations, copy=True)
+        sims[..., 2:4] = 0.0
+        obs[..., 2:4] = 0.0
+        return sims, obs
+
     # --- scores ---
     def reference_returns_or_none(self) -> ReferenceReturns | None:
         try:

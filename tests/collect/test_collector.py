@@ -227,9 +227,36 @@ def test_an_agent_without_data_knows_nothing_and_fits_nothing():
     assert len(t) == 100 and {r.stop_reason for r in records} <= {"horizon", "budget"}
 
 
+class RestAtQuarter(LineTask):
+    """A line task whose 'at rest' candidates all sit at x = 0.25 (stands in for zeroed velocities)."""
+
+    def at_rest(self, sim_states, observations):
+        return np.full_like(sim_states, 0.25), np.full_like(observations, 0.25)
+
+
+@pytest.mark.parametrize("start", ["active", "random"])
+def test_start_at_rest_scores_and_starts_the_candidates_at_rest(start):
+    task = RestAtQuarter()
+    agent = make_agent(task, AgentConfig(start=start, start_at_rest=True))
+    t, records = Collector(task, task.make_env(), agent).collect(60, 0)
+    assert records and all(r.start_observation == [0.25] for r in records)
+    assert all(r.candidates_max_uncertainty == pytest.approx(r.start_uncertainty) for r in records)
+    plain = make_agent(task, AgentConfig(start=start))
+    _, records = Collector(task, task.make_env(), plain).collect(60, 0)
+    assert any(r.start_observation != [0.25] for r in records)
+
+
+def test_start_at_rest_on_a_task_without_velocities_names_the_task():
+    task = LineTask()
+    agent = make_agent(task, AgentConfig(start="active", start_at_rest=True))
+    with pytest.raises(NotImplementedError, match="'line'"):
+        Collector(task, task.make_env(), agent).collect(10, 0)
+
+
 @pytest.mark.parametrize("bad", [dict(epsilon=1.5), dict(epsilon=-0.1), dict(start="nowhere"),
                                  dict(exploration="psychic"), dict(min_trajectory_steps=0),
-                                 dict(max_trajectory_steps=3, min_trajectory_steps=5)])
+                                 dict(max_trajectory_steps=3, min_trajectory_steps=5),
+                                 dict(start="rho", start_at_rest=True)])
 def test_bad_agent_config_is_rejected(bad):
     with pytest.raises(ValueError):
         AgentConfig(**bad).validate()

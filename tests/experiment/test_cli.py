@@ -18,6 +18,9 @@ def test_run_rejects_bad_settings_before_any_work(capsys, tmp_path):
     assert main(["run", "--task", "maze2d-medium-easy", "--termination", "never",
                  "--runs-dir", str(tmp_path)]) == 2
     assert "unknown termination 'never'" in capsys.readouterr().err
+    assert main(["run", "--task", "maze2d-medium-easy", "--method", "finetune", "--start-at-rest", "True",
+                 "--runs-dir", str(tmp_path)]) == 2
+    assert "start_at_rest" in capsys.readouterr().err
     assert main(["run", "--task", "maze2d-nowhere", "--runs-dir", str(tmp_path)]) == 2
     assert "unknown task" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
@@ -47,6 +50,8 @@ def test_run_passes_the_termination_rule_to_the_agent():
 
     (config,) = configs_from_args(RunArgs(task="maze2d-medium-easy", termination="uncertainty-unrewarded"))
     assert config.agent.termination == "uncertainty-unrewarded"
+    (config,) = configs_from_args(RunArgs(task="maze2d-medium-easy", method="D+U", start_at_rest=True))
+    assert config.agent.start_at_rest and config.agent.start == "random"
 
 
 def test_the_summary_names_whose_reference_returns_score_the_task():

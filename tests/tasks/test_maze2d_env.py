@@ -157,3 +157,16 @@ def test_reset_is_d4rl_evaluation_reset(envs, maze):
     assert layout.goal_cell in seen
     assert abs(starts[:, 2:].std() - 0.1) < 0.01 and abs(starts[:, 2:].mean()) < 0.01
     np.testing.assert_array_equal(env.reset(seed=7)[0], env.reset(seed=7)[0])
+
+
+def test_at_rest_zeroes_the_velocities_and_keeps_the_positions():
+    task = get_task("maze2d-large-hard")
+    x, y = task.layout.cell_to_xy(task.layout.goal_cell)  # a free cell
+    sims = np.array([[x, y, 4.5, -3.0], [x + 0.2, y, -1.0, 2.0]])
+    obs = sims.astype(np.float32)
+    rest_sims, rest_obs = task.at_rest(sims, obs)
+    assert np.array_equal(rest_sims[:, :2], sims[:, :2]) and not rest_sims[:, 2:].any()
+    assert np.array_equal(rest_obs[:, :2], obs[:, :2]) and not rest_obs[:, 2:].any()
+    assert sims[0, 2] == 4.5  # the inputs are left as they were
+    first, _ = task.make_env().reset_to(rest_sims[0])
+    assert np.allclose(first, [x, y, 0.0, 0.0])
