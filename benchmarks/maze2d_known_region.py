@@ -59,10 +59,9 @@ def candidate_ratios(run_root: Path) -> list[tuple[int, float, float, int]]:
 def known_shares(task_name: str, model_path: Path, buffer_path: Path | None, figure: Path | None,
                  seed: int = 0) -> dict:
     """Threshold and the share of rho-hat's states below it, in and out of the pruned region."""
-    import jax  # noqa: PLC0415 (the collected-only reading needs no JAX)
-    import jax.numpy as jnp  # noqa: PLC0415
-
+    # imported here: the collected-only reading needs no JAX
     from activerl.datasets.replay_buffer import ReplayBuffer  # noqa: PLC0415
+    from activerl.report.uncertainty_map import score_states  # noqa: PLC0415
     from activerl.tasks.registry import get_task  # noqa: PLC0415
     from activerl.uncertainty import get_uncertainty_model  # noqa: PLC0415
 
@@ -71,29 +70,18 @@ def known_shares(task_name: str, model_path: Path, buffer_path: Path | None, fig
         raise ValueError(f"task {task_name!r} has no pruned region to test")
     model = get_uncertainty_model("representation")
     state = model.load(model_path)
-    score = jax.jit(lambda o: model.state_uncertainty(state, o))
-    chunk = 8192
-
-    def uncertainty(obs: np.ndarray) -> np.ndarray:
-        out = []
-        for i in range(0, len(obs), chunk):  # fixed-size chunks: one compilation
-            block = np.zeros((chunk, obs.shape[1]), np.float32)
-            block[:len(obs[i:i + chunk])] = obs[i:i + chunk]
-            out.append(np.asarray(score(jnp.asarray(block)))[:len(obs[i:i + chunk])])
-        return np.concatenate(out)
-
     rng = np.random.default_rng(seed)
 
     def sample(obs: np.ndarray) -> np.ndarray:
         return obs[rng.choice(len(obs), size=min(SAMPLE, len(obs)), replace=False)]
 
     own = ReplayBuffer.load(buffer_path).observations if buffer_path else task.offline_dataset().observations
-    threshold = float(np.percentile(uncertainty(sample(own)), THRESHOLD_PERCENTILE))
+    threshold = float(np.percentile(score_states(model, state, sample(own)), THRESHOLD_PERCENTILE))
     pool = task.candidate_pool().observations
     inside = np.asarray(task.inside_region(pool), bool)
     shares = {}
     for name, obs in (("known region", pool[~inside]), ("pruned region", pool[inside])):
-        u = uncertainty(sample(obs))
+        u = score_states(model, state, sample(obs))
         shares[name] = {"below_threshold": float((u < threshold).mean()), "median_over_threshold":
                         float(np.median(u) / threshold)}
     if figure is not None:

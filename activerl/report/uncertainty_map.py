@@ -1,7 +1,8 @@
 """Uncertainty maps for maze tasks: a model's state uncertainty over the maze at zero velocity,
 with the dataset's positions drawn on it and the pruned region outlined (the paper's figures).
 
-`uncertainty_grid` is the computation (reused by the dataset-evolution figure);
+`uncertainty_grid` is the computation (reused by the dataset-evolution figure), `score_states`
+its chunked scoring of any states;
 `uncertainty_map` draws and saves it.
 """
 
@@ -47,15 +48,22 @@ def uncertainty_grid(layout: MazeLayout, model_def: UncertaintyDef, state, resol
     ys = ymin + (np.arange(nrows * resolution) + 0.5) / resolution
     gx, gy = np.meshgrid(xs, ys)  # [ny, nx]
     pts = np.stack([gx.ravel(), gy.ravel()], axis=-1)
-    obs = np.concatenate([pts, np.zeros_like(pts)], axis=-1).astype(np.float32)  # [N, 4]
+    obs = np.concatenate([pts, np.zeros_like(pts)], axis=-1)  # [N, 4]
+    u = score_states(model_def, state, obs).astype(np.float64)
+    u[layout.in_wall(pts)] = np.nan
+    return gx, gy, u.reshape(gx.shape)
+
+
+def score_states(model_def: UncertaintyDef, state, observations: np.ndarray) -> np.ndarray:
+    """State uncertainty of observations [N, obs_dim] -> [N], scored in zero-padded chunks of
+    SCORE_CHUNK states (one compiled shape, whatever N)."""
+    obs = np.asarray(observations, np.float32)
     n = len(obs)
-    padded = np.zeros((-(-n // SCORE_CHUNK) * SCORE_CHUNK, 4), np.float32)
+    padded = np.zeros((-(-n // SCORE_CHUNK) * SCORE_CHUNK, obs.shape[1]), np.float32)
     padded[:n] = obs
     scores = [np.asarray(model_def.state_uncertainty(state, jnp.asarray(padded[i:i + SCORE_CHUNK])))
               for i in range(0, len(padded), SCORE_CHUNK)]
-    u = np.concatenate(scores)[:n].astype(np.float64)
-    u[layout.in_wall(pts)] = np.nan
-    return gx, gy, u.reshape(gx.shape)
+    return np.concatenate(scores)[:n] if scores else np.zeros(0, np.float32)
 
 
 def uncertainty_map(task, model_def: UncertaintyDef, model_state, path: str | os.PathLike,
