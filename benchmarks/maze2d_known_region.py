@@ -39,8 +39,7 @@ def candidate_ratios(run_root: Path) -> list[tuple[int, float, float, int]]:
     """Per epoch: (epoch, median candidates-median / threshold, median candidates-max / threshold,
     trajectories). Reads `collected/epoch_*.json` only."""
     run = RunDir(run_root)
-    if run.same_as() is not None:
-        run = RunDir(run.same_as())
+    run = RunDir(run.same_as() or run.root)  # an alias reads the run it names, as the report does
     files = sorted((run.root / "collected").glob("epoch_*.json"))
     if not files:
         raise FileNotFoundError(f"{run.root / 'collected'}: no epoch_*.json")

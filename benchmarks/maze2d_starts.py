@@ -43,8 +43,7 @@ def goal_distance_cells(layout, xy: np.ndarray) -> np.ndarray:
 
 def start_summary(run_root: Path) -> dict:
     run = RunDir(run_root)
-    if run.same_as() is not None:
-        run = RunDir(run.same_as())
+    run = RunDir(run.same_as() or run.root)  # an alias reads the run it names, as the report does
     cfg = read_json(run.root / "config.json")
     if not str(cfg["task"]).startswith("maze2d"):
         raise ValueError(f"{run.root / 'config.json'}: task {cfg['task']!r} is not a maze2d task")
