@@ -135,13 +135,17 @@ class ActiveAgent:
         return self.threshold
 
     # --- ask ---
-    def propose_start(self, candidates: np.ndarray) -> int:
-        """I: the index of the candidate state to start from."""
+    def propose_start(self, candidates: np.ndarray, scores: np.ndarray | None = None) -> int:
+        """I: the index of the candidate state to start from. `scores`: the candidates'
+        state_uncertainties when the caller has them already (the collector logs them)."""
         candidates = np.asarray(candidates, np.float32)
         if candidates.ndim != 2 or len(candidates) == 0:
             raise ValueError(f"Expect candidates of shape [N >= 1, obs_dim], actually: {candidates.shape}")
+        if scores is not None and np.shape(scores) != (len(candidates),):
+            raise ValueError(f"Expect one score per candidate, {len(candidates)}, "
+                             f"actually: {np.shape(scores)}")
         if self.config.start in ("active", "reach"):
-            return int(np.argmax(self.state_uncertainties(candidates)))
+            return int(np.argmax(self.state_uncertainties(candidates) if scores is None else scores))
         return int(self.rng.integers(len(candidates)))
 
     def propose_travel_target(self, candidate: np.ndarray) -> tuple[np.ndarray, int]:

@@ -66,7 +66,7 @@ class Collector:
         if agent.config.start_at_rest:
             sims, cand_obs = self.task.at_rest(sims, cand_obs)
         scores = agent.state_uncertainties(cand_obs)
-        index = agent.propose_start(cand_obs)
+        index = agent.propose_start(cand_obs, scores)
         if agent.config.start == "reach":
             travel = agent.propose_travel_target(cand_obs[index])
             return obs, float(scores.max()), float(np.median(scores)), travel

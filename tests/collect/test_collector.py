@@ -58,6 +58,10 @@ def test_active_start_is_the_argmax_of_state_uncertainty():
     agent = make_agent(task, AgentConfig(start="active"))
     candidates = np.array([[0.1], [0.9], [-0.5], [0.3]], np.float32)
     assert agent.propose_start(candidates) == 1
+    # scores the caller computed already are used as they are, and must be one per candidate
+    assert agent.propose_start(candidates, np.array([0.0, 0.0, 5.0, 0.0])) == 2
+    with pytest.raises(ValueError, match="one score per candidate, 4"):
+        agent.propose_start(candidates, np.zeros(3))
     # collector: each trajectory starts at the most uncertain (largest x) of its candidates
     agent.reseed(3)
     t, records = Collector(task, task.make_env(), agent).collect(60, 0)
