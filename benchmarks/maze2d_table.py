@@ -95,7 +95,7 @@ VARIANTS = {
     # them (AgentConfig.start_at_rest, our diagnostic): on large-hard the starts drawn from rho-hat
     # move at the data's speed (median ~4, rho's resets ~0.1), and D+U, random such starts, fails
     # as A+U does while I+U from rho learns (RESULTS.md, session 20). Does the active choice learn
-    # large-hard from the same candidates at rest?
+    # large-hard from the same candidates at rest? And does D+U (random ones) at rest learn as I+U does?
     "y25k-noterm-rest": {"learner_steps_per_epoch": 25_000,
                          "agent_overrides": {**NO_EARLY_STOP, "start_at_rest": True}},
 }
@@ -103,7 +103,7 @@ VARIANTS = {
 VARIANT_METHODS = {"y25k": ("finetune", "active", "rnd"), "y25k-noterm": ("active",),
                    "y25k-recent0": ("active",), "y25k-unrewarded": ("active",),
                    "y25k-untilreward": ("active",), "y25k-untilreward-ln": ("active",),
-                   "y25k-noterm-rest": ("active",)}
+                   "y25k-noterm-rest": ("active", "D+U")}
 # The ablations (start x exploration, and the uncertainty metric) run under the presets and under
 # the recipe that learns the mazes on this machine (y25k-noterm: the paper's Y, no early stop;
 # RESULTS.md); pick one with --variants. Their A+U (and max metric) is the `active` run of the
