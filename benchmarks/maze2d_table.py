@@ -96,6 +96,7 @@ VARIANTS = {
     # move at the data's speed (median ~4, rho's resets ~0.1), and D+U, random such starts, fails
     # as A+U does while I+U from rho learns (RESULTS.md, session 20). Does the active choice learn
     # large-hard from the same candidates at rest? And does D+U (random ones) at rest learn as I+U does?
+    # Neither did (A+U 16.0, D+U -3.4 on seed 2; RESULTS.md, session 21).
     "y25k-noterm-rest": {"learner_steps_per_epoch": 25_000,
                          "agent_overrides": {**NO_EARLY_STOP, "start_at_rest": True}},
 }
