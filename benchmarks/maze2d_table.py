@@ -99,12 +99,17 @@ VARIANTS = {
     # Neither did (A+U 16.0, D+U -3.4 on seed 2; RESULTS.md, session 21).
     "y25k-noterm-rest": {"learner_steps_per_epoch": 25_000,
                          "agent_overrides": {**NO_EARLY_STOP, "start_at_rest": True}},
+    # ... y25k-noterm with the N candidates drawn from rho (N env resets) instead of rho-hat: the
+    # active choice kept, the starts at the evaluation's own start distribution (our diagnostic:
+    # on large-hard I+U from rho learns on three seeds, every run from rho-hat's states does not).
+    "y25k-noterm-rhocand": {"learner_steps_per_epoch": 25_000,
+                            "agent_overrides": {**NO_EARLY_STOP, "candidates": "rho"}},
 }
 # The methods each variant runs (default: finetune and active).
 VARIANT_METHODS = {"y25k": ("finetune", "active", "rnd"), "y25k-noterm": ("active",),
                    "y25k-recent0": ("active",), "y25k-unrewarded": ("active",),
                    "y25k-untilreward": ("active",), "y25k-untilreward-ln": ("active",),
-                   "y25k-noterm-rest": ("active", "D+U")}
+                   "y25k-noterm-rest": ("active", "D+U"), "y25k-noterm-rhocand": ("active",)}
 # The ablations (start x exploration, and the uncertainty metric) run under the presets and under
 # the recipe that learns the mazes on this machine (y25k-noterm: the paper's Y, no early stop;
 # RESULTS.md); pick one with --variants. Their A+U (and max metric) is the `active` run of the

@@ -62,7 +62,10 @@ class Collector:
             obs, _ = self.env.reset(seed=int(agent.rng.integers(2**31)))
             if agent.config.start == "rho":
                 return obs, None, None, None
-        sims, cand_obs = self.task.candidate_states(agent.rng, agent.config.num_candidates)
+        if agent.config.candidates == "rho":
+            sims, cand_obs = self._reset_candidates(agent.config.num_candidates)
+        else:
+            sims, cand_obs = self.task.candidate_states(agent.rng, agent.config.num_candidates)
         if agent.config.start_at_rest:
             sims, cand_obs = self.task.at_rest(sims, cand_obs)
         scores = agent.state_uncertainties(cand_obs)
@@ -72,6 +75,16 @@ class Collector:
             return obs, float(scores.max()), float(np.median(scores)), travel
         obs, _ = self.env.reset_to(sims[index])
         return obs, float(scores.max()), float(np.median(scores)), None
+
+    def _reset_candidates(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """n draws of the environment's own reset (AgentConfig.candidates = "rho"):
+        (sim_states, observations)."""
+        sims, observations = [], []
+        for _ in range(n):
+            obs, _ = self.env.reset(seed=int(self.agent.rng.integers(2**31)))
+            sims.append(self.env.sim_state())
+            observations.append(obs)
+        return np.stack(sims), np.stack(observations)
 
     def _step(self, obs, action, remaining: int) -> tuple[np.ndarray, float, bool, str | None]:
         """One environment step: (next_obs, reward, terminated, why the trajectory must end or None).

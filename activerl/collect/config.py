@@ -6,6 +6,10 @@ import dataclasses
 import types
 
 START_RULES = ("active", "random", "rho", "reach")
+# Where the N candidate initial states come from: the full dataset's states (rho-hat, the paper),
+# or N draws of the environment's own reset (rho: our diagnostic, starts at the evaluation's own
+# start distribution while keeping the choice among candidates).
+CANDIDATE_SOURCES = ("rho-hat", "rho")
 EXPLORATION_RULES = ("uncertainty", "policy", "random")
 TERMINATION_RULES = ("uncertainty", "uncertainty-unrewarded", "uncertainty-until-reward", "horizon")
 # The agent overrides of a run without early stopping: every trajectory runs to a terminal or the
@@ -26,6 +30,8 @@ class AgentConfig:
     # "active" / "random" only: set the candidates' velocities to zero before scoring and starting
     # (rho-hat's states move at the data's speed, rho's resets are at rest; our diagnostic, maze2d).
     start_at_rest: bool = False
+    # "active" / "random" only: CANDIDATE_SOURCES; resets cost no environment steps.
+    candidates: str = "rho-hat"
     # pi: "uncertainty" = epsilon-greedy uncertainty exploration (the paper); "policy" = the
     # offline policy with its algorithm's usual exploration noise; "random" = uniform actions.
     exploration: str = "uncertainty"
@@ -75,6 +81,12 @@ class AgentConfig:
             raise ValueError(
                 f"unknown termination {self.termination!r}; known: {', '.join(TERMINATION_RULES)}"
             )
+        if self.candidates not in CANDIDATE_SOURCES:
+            raise ValueError(f"unknown `candidates` {self.candidates!r}; "
+                             f"known: {', '.join(CANDIDATE_SOURCES)}")
+        if self.candidates != "rho-hat" and self.start not in ("active", "random"):
+            raise ValueError(f"`candidates` {self.candidates!r} needs start 'active' or 'random', "
+                             f"actually: {self.start!r}")
         if self.start_at_rest and self.start not in ("active", "random"):
             raise ValueError(f"`start_at_rest` needs start 'active' or 'random', actually: {self.start!r}")
         if not 0.0 <= self.epsilon <= 1.0:

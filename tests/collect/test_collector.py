@@ -1,3 +1,4 @@
+import gymnasium as gym
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -5,7 +6,7 @@ from hypothesis import strategies as st
 
 from activerl.collect import ActiveAgent, AgentConfig, Collector
 from activerl.datasets.replay_buffer import ReplayBuffer
-from tests.collect.fakes import LEARNER_STATE, MODEL_STATE, LineTask, line_learner, line_model
+from tests.collect.fakes import LEARNER_STATE, MODEL_STATE, LineEnv, LineTask, line_learner, line_model
 
 
 def make_agent(task, config, seed=0, learner=None, model=None):
@@ -250,6 +251,34 @@ def test_start_at_rest_scores_and_starts_the_candidates_at_rest(start):
     assert any(r.start_observation != [0.25] for r in records)
 
 
+class RandomResetLineEnv(LineEnv):
+    """A line whose own reset (rho) draws x uniformly from [-0.2, 0.2], inside the pool's [-1, 1]."""
+
+    def reset(self, *, seed=None, options=None):
+        gym.Env.reset(self, seed=seed)
+        return self.reset_to(np.array([self.np_random.uniform(-0.2, 0.2)]))
+
+
+class RandomResetLineTask(LineTask):
+    def make_env(self, seed=None):
+        return RandomResetLineEnv(self.horizon, self.terminal_x)
+
+
+@pytest.mark.parametrize("start", ["active", "random"])
+def test_rho_candidates_are_the_environments_own_resets(start):
+    task = RandomResetLineTask()
+    agent = make_agent(task, AgentConfig(start=start, candidates="rho", num_candidates=5))
+    t, records = Collector(task, task.make_env(), agent).collect(60, 0)
+    assert len(t) == 60 and records  # the resets cost no budget
+    assert all(-0.2 <= r.start_observation[0] <= 0.2 for r in records)
+    picked_max = [r.start_uncertainty == pytest.approx(r.candidates_max_uncertainty) for r in records]
+    assert all(picked_max) if start == "active" else not all(picked_max)
+    # from rho-hat (the pool, [-1, 1]) the active choice starts outside rho's range
+    agent = make_agent(task, AgentConfig(start=start))
+    _, records = Collector(task, task.make_env(), agent).collect(60, 0)
+    assert any(abs(r.start_observation[0]) > 0.2 for r in records)
+
+
 def test_start_at_rest_on_a_task_without_velocities_names_the_task():
     task = LineTask()
     agent = make_agent(task, AgentConfig(start="active", start_at_rest=True))
@@ -260,7 +289,8 @@ def test_start_at_rest_on_a_task_without_velocities_names_the_task():
 @pytest.mark.parametrize("bad", [dict(epsilon=1.5), dict(epsilon=-0.1), dict(start="nowhere"),
                                  dict(exploration="psychic"), dict(min_trajectory_steps=0),
                                  dict(max_trajectory_steps=3, min_trajectory_steps=5),
-                                 dict(start="rho", start_at_rest=True)])
+                                 dict(start="rho", start_at_rest=True), dict(candidates="rho-tilde"),
+                                 dict(start="reach", candidates="rho")])
 def test_bad_agent_config_is_rejected(bad):
     with pytest.raises(ValueError):
         AgentConfig(**bad).validate()
