@@ -84,11 +84,12 @@ class AgentConfig:
         if self.candidates not in CANDIDATE_SOURCES:
             raise ValueError(f"unknown `candidates` {self.candidates!r}; "
                              f"known: {', '.join(CANDIDATE_SOURCES)}")
-        if self.candidates != "rho-hat" and self.start not in ("active", "random"):
-            raise ValueError(f"`candidates` {self.candidates!r} needs start 'active' or 'random', "
-                             f"actually: {self.start!r}")
-        if self.start_at_rest and self.start not in ("active", "random"):
-            raise ValueError(f"`start_at_rest` needs start 'active' or 'random', actually: {self.start!r}")
+        # options of the candidates a start is chosen from: only the rules that start at one
+        for name, value, default in (("candidates", self.candidates, "rho-hat"),
+                                     ("start_at_rest", self.start_at_rest, False)):
+            if value != default and self.start not in ("active", "random"):
+                raise ValueError(f"`{name}` = {value!r} needs start 'active' or 'random', "
+                                 f"actually: {self.start!r}")
         if not 0.0 <= self.epsilon <= 1.0:
             raise ValueError(f"Expect `epsilon` in [0, 1], actually: {self.epsilon}")
         if self.num_candidates < 1:
