@@ -44,7 +44,7 @@ from activerl.collect.start_clusters import StartClusters
 from activerl.datasets.replay_buffer import ReplayBuffer
 from activerl.datasets.transitions import Transitions
 from activerl.learners.protocol import LearnerDef
-from activerl.uncertainty.protocol import UncertaintyDef
+from activerl.uncertainty.protocol import UncertaintyDef, score_in_chunks
 
 
 @functools.cache
@@ -116,10 +116,7 @@ class ActiveAgent:
             self.model_state = model_state
 
     def state_uncertainties(self, observations: np.ndarray, chunk: int = 8192) -> np.ndarray:
-        obs = np.asarray(observations, np.float32)
-        out = [np.asarray(self._state_uncertainty(self.model_state, obs[i:i + chunk]))
-               for i in range(0, len(obs), chunk)]
-        return np.concatenate(out) if out else np.zeros(0, np.float32)
+        return score_in_chunks(self._state_uncertainty, self.model_state, observations, chunk)
 
     def fit_threshold(self) -> float:
         """Threshold = a percentile of the uncertainties of the agent's own states (its buffer:

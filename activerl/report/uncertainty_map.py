@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import LogNorm, Normalize
@@ -26,7 +25,7 @@ from activerl.report.maze_plot import (
     save_figure,
 )
 from activerl.tasks.maze_layouts import MazeLayout
-from activerl.uncertainty.protocol import UncertaintyDef
+from activerl.uncertainty.protocol import UncertaintyDef, score_in_chunks
 
 SCORE_CHUNK = 4096  # states per scoring call; every call has this shape, so it compiles once
 
@@ -57,13 +56,7 @@ def uncertainty_grid(layout: MazeLayout, model_def: UncertaintyDef, state, resol
 def score_states(model_def: UncertaintyDef, state, observations: np.ndarray) -> np.ndarray:
     """State uncertainty of observations [N, obs_dim] -> [N], scored in zero-padded chunks of
     SCORE_CHUNK states (one compiled shape, whatever N)."""
-    obs = np.asarray(observations, np.float32)
-    n = len(obs)
-    padded = np.zeros((-(-n // SCORE_CHUNK) * SCORE_CHUNK, obs.shape[1]), np.float32)
-    padded[:n] = obs
-    scores = [np.asarray(model_def.state_uncertainty(state, jnp.asarray(padded[i:i + SCORE_CHUNK])))
-              for i in range(0, len(padded), SCORE_CHUNK)]
-    return np.concatenate(scores)[:n] if scores else np.zeros(0, np.float32)
+    return score_in_chunks(model_def.state_uncertainty, state, observations, SCORE_CHUNK, pad=True)
 
 
 def uncertainty_map(task, model_def: UncertaintyDef, model_state, path: str | os.PathLike,

@@ -16,6 +16,8 @@ import dataclasses
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 
 @dataclasses.dataclass(frozen=True)
 class UncertaintyDef:
@@ -27,6 +29,22 @@ class UncertaintyDef:
     pair_uncertainty: Callable[..., Any]
     save: Callable[..., Any]
     load: Callable[..., Any]
+
+
+def score_in_chunks(score: Callable[[Any, Any], Any], state, observations: np.ndarray, chunk: int,
+                    pad: bool = False) -> np.ndarray:
+    """score(state, obs [B, obs_dim]) -> [B], applied to observations [N, obs_dim] `chunk` rows at
+    a time (bounded memory) -> float32 [N]. `pad` zero-pads the last chunk to `chunk` rows, so every
+    call has one shape and compiles once, whatever N (worth it for many different N; the agent's
+    per-step single states stay unpadded)."""
+    if chunk <= 0:
+        raise ValueError(f"Expect a positive `chunk`, actually: {chunk}")
+    obs = np.asarray(observations, np.float32)
+    n = len(obs)
+    if pad and n % chunk:
+        obs = np.concatenate([obs, np.zeros((chunk - n % chunk,) + obs.shape[1:], np.float32)])
+    out = [np.asarray(score(state, obs[i:i + chunk]), np.float32) for i in range(0, len(obs), chunk)]
+    return np.concatenate(out)[:n] if out else np.zeros(0, np.float32)
 
 
 _REGISTRY: dict[str, UncertaintyDef] = {}

@@ -11,7 +11,7 @@ import pytest
 
 from activerl.datasets.replay_buffer import ReplayBuffer
 from activerl.datasets.transitions import DataSpec, Transitions
-from activerl.uncertainty import get_uncertainty_model
+from activerl.uncertainty import get_uncertainty_model, score_in_chunks
 from activerl.uncertainty.metrics import disagreement
 from activerl.uncertainty.representation import state_embeddings
 
@@ -97,6 +97,20 @@ def test_pair_scores_do_not_depend_on_batching(name, data, trained):
     perm = np.array([3, 0, 4, 1, 2])
     np.testing.assert_allclose(np.asarray(model.pair_uncertainty(state, obs, actions[:, perm])),
                                together[:, perm], rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_state_scores_in_chunks_equal_one_call(name, data, trained):
+    t, _, _ = data
+    model, state, _ = trained(name)
+    obs = np.asarray(t.observations[:23])
+    whole = np.asarray(model.state_uncertainty(state, obs))
+    for pad in (False, True):  # 23 = 4 chunks of 5 + 3: the last chunk is short, or padded to 5
+        np.testing.assert_allclose(score_in_chunks(model.state_uncertainty, state, obs, 5, pad=pad),
+                                   whole, rtol=1e-5, atol=1e-6)
+    assert score_in_chunks(model.state_uncertainty, state, obs[:0], 5, pad=True).shape == (0,)
+    with pytest.raises(ValueError, match="chunk"):
+        score_in_chunks(model.state_uncertainty, state, obs, 0)
 
 
 @pytest.mark.parametrize("name", MODELS)
