@@ -156,7 +156,7 @@ class ExperimentConfig:
         if part == "learner":
             return self._cache_key(learner=self.learner, config=key_dict(self.learner_config),
                                    steps=self.offline_steps, eval_episodes=self.eval_episodes)
-        return self._cache_key(model=self.model, config=key_dict(self.model_config),
+        return self._cache_key(model=self.model, config=key_dict(_fit_config(self.model_config)),
                                steps=self.model_fit_steps)
 
     def behaviour_key(self) -> str:
@@ -175,6 +175,16 @@ class ExperimentConfig:
         spec = {"task": self.task, "num_samples": self.num_samples, "dataset_seed": self.dataset_seed,
                 "seed": self.seed, **fields}
         return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:10]
+
+
+def _fit_config(model_config):
+    """The model config as the fit sees it: the disagreement metric acts only when scoring, so
+    every metric shares one cached offline model, keyed under the default metric (the key the
+    cache had before this rule). The loop puts the run's own config on the loaded state."""
+    if not any(f.name == "metric" for f in dataclasses.fields(model_config)):
+        return model_config
+    default = next(f.default for f in dataclasses.fields(model_config) if f.name == "metric")
+    return dataclasses.replace(model_config, metric=default)
 
 
 def _rebuild(cls, params: dict):

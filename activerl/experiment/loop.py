@@ -161,7 +161,8 @@ def offline_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataS
 
     mdir = offline_path(runs_root, cfg.task, "model", cfg.model, cfg.offline_key("model"))
     if (mdir / "model.msgpack").is_file():
-        model_state = model.load(mdir / "model.msgpack")
+        # the entry may have been fitted for another metric (see ExperimentConfig.offline_key)
+        model_state = model.load(mdir / "model.msgpack").replace(config=cfg.model_config)
     else:
         arrays = arrays if arrays is not None else ReplayBuffer.from_transitions(offline).arrays()
         model_state = model.init(_key(cfg.seed, 0, _MODEL_INIT), spec, cfg.model_config)

@@ -1,5 +1,6 @@
 """End to end on a tiny maze: the loop runs, resumes exactly, and rejects bad configs early."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -111,6 +112,27 @@ def test_a_variant_has_its_own_directory_and_shares_the_offline_phase(straight):
     run = RunDir(run_path(root, cfg.task, cfg.learner, "offline", cfg.seed, variant="online0.5"))
     assert run.root.parent.name == "td3bc-offline+online0.5" and run.metrics_path.is_file()
     assert comparable(lines)[0] == comparable(metrics)[0]  # no second offline phase
+
+
+def test_every_metric_shares_the_offline_model_and_scores_with_its_own(straight):
+    from activerl.experiment.loop import _spec_for, offline_phase
+    from activerl.tasks import get_task
+    from activerl.uncertainty import get_uncertainty_model
+
+    cfg, root, _ = straight
+    var = tiny_config("active-var")
+    assert var.model_config.metric == "var" and var.offline_key("model") == cfg.offline_key("model")
+    smaller = dataclasses.replace(cfg, model_config=dataclasses.replace(cfg.model_config, embed_dim=4))
+    assert smaller.offline_key("model") != cfg.offline_key("model")  # the fit's own fields still count
+    cached = sorted((root / cfg.task / "_offline").iterdir())
+    task = get_task(var.task, num_samples=var.num_samples, seed=var.dataset_seed)
+    offline = task.offline_dataset()
+    _, _, model_state, _ = offline_phase(var, task, offline, _spec_for(task, offline), root, NullProgress())
+    assert sorted((root / cfg.task / "_offline").iterdir()) == cached  # nothing fitted again
+    assert model_state.config == var.model_config
+    model, obs = get_uncertainty_model(var.model), np.asarray(offline.observations[:64])
+    as_max = model.state_uncertainty(model_state.replace(config=cfg.model_config), obs)
+    assert not np.allclose(model.state_uncertainty(model_state, obs), as_max)
 
 
 @pytest.mark.parametrize("bad, match", [
