@@ -3,8 +3,9 @@
 Reads only a run directory's `config.json` and `collected/epoch_*.json` (committed with every
 benchmark run), so it works on a clean clone. For each run it prints how far the starts lay
 from the goal (in maze cells along the corridors), how fast the ball moved at the start,
-how many starts fell in the pruned region, and the reward the trajectories collected by
-start distance: the check of whether a start rule spends its budget where the reward is.
+how many starts fell in the pruned region and the reward those found, and the reward the
+trajectories collected by start distance: the check of whether a start rule spends its budget
+where the reward is.
 
     python benchmarks/maze2d_starts.py benchmarks/runs/maze2d/maze2d-large-hard/td3bc-finetune+y25k/seed2 \
         benchmarks/runs/maze2d/maze2d-large-hard/td3bc-active+y25k-noterm/seed2
@@ -65,15 +66,16 @@ def start_summary(run_root: Path) -> dict:
     return {"run": str(run.root), "task": cfg["task"], "run_name": run.root.parent.name,
             "seed": int(cfg["seed"]), "trajectories": len(trajectories),
             "median_goal_cells": float(np.median(dist)), "median_start_speed": float(np.median(speed)),
-            "pruned_share": float(pruned.mean()), "rewarded": int((returns > 0).sum()),
+            "pruned_share": float(pruned.mean()), "pruned_reward": float(returns[pruned].sum()),
+            "known_reward": float(returns[~pruned].sum()), "rewarded": int((returns > 0).sum()),
             "reward": float(returns.sum()), "bins": bins}
 
 
 def format_row(s: dict) -> str:
     cells = " | ".join(f"{b['starts']} ({100 * b['share']:.0f}%), {b['reward']:.0f}" for b in s["bins"])
     return (f"| {s['run_name']} s{s['seed']} | {s['trajectories']} | {s['median_goal_cells']:.0f} | "
-            f"{s['median_start_speed']:.2f} | {100 * s['pruned_share']:.0f}% | {cells} | "
-            f"{s['rewarded']} | {s['reward']:.0f} |")
+            f"{s['median_start_speed']:.2f} | {100 * s['pruned_share']:.0f}%, {s['pruned_reward']:.0f} | "
+            f"{s['known_reward']:.0f} | {cells} | {s['rewarded']} | {s['reward']:.0f} |")
 
 
 def main() -> int:
@@ -86,9 +88,10 @@ def main() -> int:
     except (FileNotFoundError, ValueError) as e:
         sys.exit(str(e))
     bins = " | ".join(f"starts {lo}-{hi if hi < 10**6 else ''} cells, reward" for lo, hi in DISTANCE_BINS)
-    print(f"| run | trajectories | median cells to goal | median start speed | in pruned region | {bins} "
+    print(f"| run | trajectories | median cells to goal | median start speed | in pruned region, reward "
+          f"| outside it, reward | {bins} "
           f"| rewarded trajectories | reward |")
-    print("|---" * (7 + len(DISTANCE_BINS)) + "|")
+    print("|---" * (8 + len(DISTANCE_BINS)) + "|")
     for s in rows:
         print(format_row(s))
     if args.json:

@@ -104,12 +104,19 @@ VARIANTS = {
     # on large-hard I+U from rho learns on three seeds, every run from rho-hat's states does not).
     "y25k-noterm-rhocand": {"learner_steps_per_epoch": 25_000,
                             "agent_overrides": {**NO_EARLY_STOP, "candidates": "rho"}},
+    # ... y25k-noterm with half the trajectories started from rho instead of the active choice
+    # (AgentConfig.rho_start_fraction, our extension): on large-hard no run whose starts are all
+    # chosen collected a trajectory that leaves the data's region and then finds the goal, and
+    # none scores from the evaluation's starts there; does keeping half of rho's starts fix it?
+    "y25k-noterm-rhomix": {"learner_steps_per_epoch": 25_000,
+                           "agent_overrides": {**NO_EARLY_STOP, "rho_start_fraction": 0.5}},
 }
 # The methods each variant runs (default: finetune and active).
 VARIANT_METHODS = {"y25k": ("finetune", "active", "rnd"), "y25k-noterm": ("active",),
                    "y25k-recent0": ("active",), "y25k-unrewarded": ("active",),
                    "y25k-untilreward": ("active",), "y25k-untilreward-ln": ("active",),
-                   "y25k-noterm-rest": ("active", "D+U"), "y25k-noterm-rhocand": ("active",)}
+                   "y25k-noterm-rest": ("active", "D+U"), "y25k-noterm-rhocand": ("active",),
+                   "y25k-noterm-rhomix": ("active",)}
 # The ablations (start x exploration, and the uncertainty metric) run under the presets and under
 # the recipe that learns the mazes on this machine (y25k-noterm: the paper's Y, no early stop;
 # RESULTS.md); pick one with --variants. Their A+U (and max metric) is the `active` run of the

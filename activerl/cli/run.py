@@ -37,6 +37,7 @@ class RunArgs:
     termination: str | None = None
     start_at_rest: bool | None = None  # active/random starts: zero the candidates' velocities (maze2d)
     candidates: str | None = None  # active/random starts: draw the candidates from rho-hat (paper) or rho
+    rho_start_fraction: float | None = None  # active/random starts: this share starts from rho instead
     reach_tolerance: float | None = None  # restricted: override the travel tolerance (maze: (x, y) units)
     reach_max_steps: int | None = None  # restricted: override the travel-step cap
     learner_set: tuple[str, ...] = ()  # learner config fields, FIELD=VALUE (e.g. critic_layer_norm=true)
@@ -49,7 +50,7 @@ class RunArgs:
 TOP_LEVEL = ("epochs", "steps_per_epoch", "offline_steps", "learner_steps_per_epoch", "model_fit_steps",
              "model_refit_steps", "eval_episodes", "num_samples", "learner_online_fraction", "variant")
 AGENT_LEVEL = ("epsilon", "noise_scale", "threshold_percentile", "max_trajectory_steps", "termination",
-               "start_at_rest", "candidates", "reach_tolerance", "reach_max_steps")
+               "start_at_rest", "candidates", "rho_start_fraction", "reach_tolerance", "reach_max_steps")
 
 
 def _parse_value(raw: str, default, flag: str, name: str):

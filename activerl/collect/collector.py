@@ -58,9 +58,12 @@ class Collector:
     def _start(self) -> tuple[np.ndarray, float | None, float | None, tuple[np.ndarray, int] | None]:
         """(observation, candidates' max and median uncertainty, travel (target, cluster) or None)."""
         agent = self.agent
-        if agent.config.start in ("rho", "reach"):
+        # drawn only when the option is on, so runs without it keep their random stream
+        from_rho = (agent.config.rho_start_fraction > 0
+                    and agent.rng.random() < agent.config.rho_start_fraction)
+        if agent.config.start in ("rho", "reach") or from_rho:
             obs, _ = self.env.reset(seed=int(agent.rng.integers(2**31)))
-            if agent.config.start == "rho":
+            if agent.config.start == "rho" or from_rho:
                 return obs, None, None, None
         if agent.config.candidates == "rho":
             sims, cand_obs = self._reset_candidates(agent.config.num_candidates)

@@ -32,6 +32,11 @@ class AgentConfig:
     start_at_rest: bool = False
     # "active" / "random" only: CANDIDATE_SOURCES; resets cost no environment steps.
     candidates: str = "rho-hat"
+    # "active" / "random" only: the probability that a trajectory starts from the environment's
+    # own reset (rho) instead of the chosen candidate (our extension: on maze2d-large-hard a run
+    # whose starts are all chosen collects no trajectory that leaves the data's region and then
+    # finds the goal, which the evaluation's starts there need; RESULTS.md, session 22).
+    rho_start_fraction: float = 0.0
     # pi: "uncertainty" = epsilon-greedy uncertainty exploration (the paper); "policy" = the
     # offline policy with its algorithm's usual exploration noise; "random" = uniform actions.
     exploration: str = "uncertainty"
@@ -86,10 +91,13 @@ class AgentConfig:
                              f"known: {', '.join(CANDIDATE_SOURCES)}")
         # options of the candidates a start is chosen from: only the rules that start at one
         for name, value, default in (("candidates", self.candidates, "rho-hat"),
-                                     ("start_at_rest", self.start_at_rest, False)):
+                                     ("start_at_rest", self.start_at_rest, False),
+                                     ("rho_start_fraction", self.rho_start_fraction, 0.0)):
             if value != default and self.start not in ("active", "random"):
                 raise ValueError(f"`{name}` = {value!r} needs start 'active' or 'random', "
                                  f"actually: {self.start!r}")
+        if not 0.0 <= self.rho_start_fraction <= 1.0:
+            raise ValueError(f"Expect `rho_start_fraction` in [0, 1], actually: {self.rho_start_fraction}")
         if not 0.0 <= self.epsilon <= 1.0:
             raise ValueError(f"Expect `epsilon` in [0, 1], actually: {self.epsilon}")
         if self.num_candidates < 1:

@@ -279,6 +279,27 @@ def test_rho_candidates_are_the_environments_own_resets(start):
     assert any(abs(r.start_observation[0]) > 0.2 for r in records)
 
 
+def test_a_rho_start_fraction_mixes_env_resets_into_the_chosen_starts():
+    task = RandomResetLineTask()
+
+    def starts(fraction):
+        config = AgentConfig(start="active", rho_start_fraction=fraction, max_trajectory_steps=10,
+                             min_trajectory_steps=10)
+        agent = make_agent(task, config)
+        t, records = Collector(task, task.make_env(), agent).collect(400, 0)
+        assert len(t) == 400  # the resets cost no budget beyond the steps taken
+        return records
+
+    for r in starts(1.0):  # every start is the env's own reset: no candidates scored
+        assert r.candidates_max_uncertainty is None and -0.2 <= r.start_observation[0] <= 0.2
+    assert all(r.candidates_max_uncertainty is not None for r in starts(0.0))
+    mixed = starts(0.5)
+    from_rho = [r.candidates_max_uncertainty is None for r in mixed]
+    assert 0.2 < np.mean(from_rho) < 0.8
+    chosen = [r for r, rho in zip(mixed, from_rho, strict=True) if not rho]
+    assert all(r.start_uncertainty == pytest.approx(r.candidates_max_uncertainty) for r in chosen)
+
+
 def test_start_at_rest_on_a_task_without_velocities_names_the_task():
     task = LineTask()
     agent = make_agent(task, AgentConfig(start="active", start_at_rest=True))
@@ -290,7 +311,8 @@ def test_start_at_rest_on_a_task_without_velocities_names_the_task():
                                  dict(exploration="psychic"), dict(min_trajectory_steps=0),
                                  dict(max_trajectory_steps=3, min_trajectory_steps=5),
                                  dict(start="rho", start_at_rest=True), dict(candidates="rho-tilde"),
-                                 dict(start="reach", candidates="rho")])
+                                 dict(start="reach", candidates="rho"), dict(rho_start_fraction=1.5),
+                                 dict(rho_start_fraction=-0.1), dict(start="rho", rho_start_fraction=0.5)])
 def test_bad_agent_config_is_rejected(bad):
     with pytest.raises(ValueError):
         AgentConfig(**bad).validate()

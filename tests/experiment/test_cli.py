@@ -54,6 +54,8 @@ def test_run_passes_the_termination_rule_to_the_agent():
     assert config.agent.start_at_rest and config.agent.start == "random"
     (config,) = configs_from_args(RunArgs(task="maze2d-medium-easy", method="active", candidates="rho"))
     assert config.agent.candidates == "rho" and config.agent.start == "active"
+    (config,) = configs_from_args(RunArgs(task="maze2d-medium-easy", method="active", rho_start_fraction=0.5))
+    assert config.agent.rho_start_fraction == 0.5 and config.agent.start == "active"
 
 
 def test_the_summary_names_whose_reference_returns_score_the_task():
