@@ -46,6 +46,7 @@ def test_start_summary_bins_starts_and_their_reward(starts, tmp_path):
     assert s["bins"][0]["starts"] == 1 and s["bins"][0]["reward"] == 7.0
     assert s["bins"][-1]["starts"] == 2 and s["bins"][-1]["reward"] == 0.0
     assert s["median_start_speed"] == 0.0 and s["seed"] == 3
+    assert (s["pruned_reward"], s["known_reward"]) == (7.0, 0.0)  # the goal lies in the pruned region
 
 
 def test_start_summary_names_a_run_without_collection(starts, tmp_path):

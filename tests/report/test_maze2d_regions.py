@@ -1,0 +1,57 @@
+import json
+
+import numpy as np
+import pytest
+
+from activerl.tasks.registry import get_task
+from tests.benchmark_scripts import load_benchmark
+
+
+@pytest.fixture(scope="module")
+def regions():
+    return load_benchmark("maze2d_regions")
+
+
+def test_out_to_reward_needs_the_data_region_before_the_reward(regions):
+    in_data = np.array([1, 0, 0, 0, 0, 0, 0, 1, 1], bool)
+    rewards = np.array([0, 0, 1, 1, 0, 0, 1, 0, 0], np.float32)
+    episodes = np.array([0, 0, 0, 1, 1, 1, 2, 2, 2])
+    # 0: in the data's region, then rewarded; 1: rewarded, never in it; 2: rewarded, then in it
+    assert regions.out_to_reward(in_data, rewards, episodes) == 1
+    assert regions.out_to_reward(in_data, rewards, np.zeros(9, int)) == 1  # one trajectory
+    assert regions.out_to_reward(in_data[:0], rewards[:0], episodes[:0]) == 0
+
+
+def test_region_summary_splits_the_evaluation_by_where_episodes_started(regions, tmp_path):
+    task = get_task("maze2d-large-hard")
+    run = tmp_path / "maze2d-large-hard" / "td3bc-active" / "seed3"
+    (run / "collected").mkdir(parents=True)
+    (run / "config.json").write_text(json.dumps({"task": "maze2d-large-hard", "seed": 3}))
+    lines = [{"epoch": 0, "score_mean": 0.0, "scores": [0.0] * 20}]
+    for epoch in (1, 2, 3):
+        pruned = task.inside_region(regions.evaluation_starts(task, 3, epoch, 20).astype(np.float32))
+        assert 0 < pruned.sum() < 20  # 20 resets over the whole maze land on both sides
+        scores = np.where(pruned, 10.0 * epoch, -1.0)  # epoch 1 is not read with last=2
+        lines.append({"epoch": epoch, "score_mean": float(scores.mean()), "scores": scores.tolist()})
+    (run / "metrics.jsonl").write_text("\n".join(json.dumps(line) for line in lines) + "\n")
+    s = regions.region_summary(run, last=2)
+    assert s["epochs"] == 2 and s["eval_data_region"] == -1.0 and s["eval_pruned_region"] > 20.0
+    assert s["collected_steps"] == 0 and s["final"] == lines[-1]["score_mean"]
+    # collected data: one trajectory leaves the data's region and is rewarded in the pruned one
+    data_xy = next(xy for xy in (task.layout.cell_to_xy(np.array(c)) for c in task.layout.free_cells)
+                   if not task.inside_region(np.array([*xy, 0.0, 0.0], np.float32)))
+    goal_xy = task.layout.cell_to_xy(np.array(task.layout.goal_cell))
+    obs = np.array([[*data_xy, 0, 0], [*goal_xy, 0, 0], [*goal_xy, 0, 0]], np.float32)
+    np.savez(run / "collected" / "epoch_001.npz", observations=obs, next_observations=obs[[1, 2, 2]],
+             rewards=np.array([0, 1, 1], np.float32), episode_ids=np.array([0, 0, 1]))
+    s = regions.region_summary(run, last=2)
+    assert (s["collected_steps"], s["crossings_out"], s["out_to_reward"]) == (3, 1, 1)
+    assert s["data_region_share"] == pytest.approx(1 / 3)
+    with pytest.raises(ValueError, match="last"):
+        regions.region_summary(run, last=0)
+
+
+def test_region_summary_names_a_task_without_a_pruned_region(regions, tmp_path):
+    (tmp_path / "config.json").write_text(json.dumps({"task": "maze2d-large", "seed": 0}))
+    with pytest.raises(ValueError, match="maze2d-large"):
+        regions.region_summary(tmp_path)
