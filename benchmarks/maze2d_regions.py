@@ -20,7 +20,6 @@ episode is cut at its first entry into the pruned region). Two readings per run:
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -29,7 +28,7 @@ import numpy as np
 from activerl.experiment.evaluation import reset_seed
 from activerl.experiment.loop import eval_seed
 from activerl.experiment.run_dir import RunDir
-from activerl.files import atomic_write_json, read_json
+from activerl.files import atomic_write_json, read_json, read_jsonl
 from activerl.tasks.registry import get_task
 
 
@@ -64,7 +63,7 @@ def region_summary(run_root: Path, last: int = 8) -> dict:
         raise ValueError(f"{run.root / 'config.json'}: task {cfg['task']!r} has no pruned region")
     if not run.metrics_path.is_file():
         raise FileNotFoundError(f"{run.metrics_path}: no metrics (an unfinished run?)")
-    lines = [json.loads(t) for t in run.metrics_path.read_text().splitlines() if t.strip()]
+    lines = read_jsonl(run.metrics_path)
     data_scores, pruned_scores = [], []
     for line in lines[1:][-last:]:  # line 0: the offline policy
         scores = np.asarray(line["scores"], np.float64)
@@ -116,12 +115,10 @@ def main() -> int:
         rows = [region_summary(d, args.last) for d in args.run_dirs]
     except (FileNotFoundError, ValueError) as e:
         sys.exit(str(e))
-    print(f"| run | final | eval from the data's region, last {args.last} epochs (episodes) | "
-          f"eval from the pruned region | collected steps in the data's region | crossings out of it | "
-          f"trajectories out to the goal |")
-    print("|---" * 7 + "|")
-    for s in rows:
-        print(format_row(s))
+    columns = ["run", "final", f"eval from the data's region, last {args.last} epochs (episodes)",
+               "eval from the pruned region", "collected steps in the data's region", "crossings out of it",
+               "trajectories out to the goal"]
+    print("\n".join(["| " + " | ".join(columns) + " |", "|---" * len(columns) + "|", *map(format_row, rows)]))
     if args.json:
         atomic_write_json(args.json, rows)
     return 0
