@@ -181,10 +181,10 @@ def _fit_config(model_config):
     """The model config as the fit sees it: the disagreement metric acts only when scoring, so
     every metric shares one cached offline model, keyed under the default metric (the key the
     cache had before this rule). The loop puts the run's own config on the loaded state."""
-    if not any(f.name == "metric" for f in dataclasses.fields(model_config)):
-        return model_config
-    default = next(f.default for f in dataclasses.fields(model_config) if f.name == "metric")
-    return dataclasses.replace(model_config, metric=default)
+    for f in dataclasses.fields(model_config):
+        if f.name == "metric":
+            return dataclasses.replace(model_config, metric=f.default)
+    return model_config
 
 
 def _rebuild(cls, params: dict):
