@@ -108,6 +108,7 @@ VARIANTS = {
     # (AgentConfig.rho_start_fraction, our extension): on large-hard no run whose starts are all
     # chosen collected a trajectory that leaves the data's region and then finds the goal, and
     # none scores from the evaluation's starts there; does keeping half of rho's starts fix it?
+    # No (7.3 +- 4.8 over seeds 0-2, as A+U's 7.3; I+U 39.0; RESULTS.md, session 22).
     "y25k-noterm-rhomix": {"learner_steps_per_epoch": 25_000,
                            "agent_overrides": {**NO_EARLY_STOP, "rho_start_fraction": 0.5}},
 }

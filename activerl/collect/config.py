@@ -33,9 +33,9 @@ class AgentConfig:
     # "active" / "random" only: CANDIDATE_SOURCES; resets cost no environment steps.
     candidates: str = "rho-hat"
     # "active" / "random" only: the probability that a trajectory starts from the environment's
-    # own reset (rho) instead of the chosen candidate (our extension: on maze2d-large-hard a run
-    # whose starts are all chosen collects no trajectory that leaves the data's region and then
-    # finds the goal, which the evaluation's starts there need; RESULTS.md, session 22).
+    # own reset (rho) instead of the chosen candidate (our extension: on maze2d-large-hard the
+    # active starts collect no trajectory that leaves the data's region for the goal, which the
+    # evaluation's starts there need; 0.5 did not help there, RESULTS.md, session 22).
     rho_start_fraction: float = 0.0
     # pi: "uncertainty" = epsilon-greedy uncertainty exploration (the paper); "policy" = the
     # offline policy with its algorithm's usual exploration noise; "random" = uniform actions.
