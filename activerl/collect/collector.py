@@ -58,13 +58,13 @@ class Collector:
     def _start(self) -> tuple[np.ndarray, float | None, float | None, tuple[np.ndarray, int] | None]:
         """(observation, candidates' max and median uncertainty, travel (target, cluster) or None)."""
         agent = self.agent
-        # drawn only when the option is on, so runs without it keep their random stream
-        from_rho = (agent.config.rho_start_fraction > 0
-                    and agent.rng.random() < agent.config.rho_start_fraction)
-        if agent.config.start in ("rho", "reach") or from_rho:
-            obs, _ = self.env.reset(seed=int(agent.rng.integers(2**31)))
-            if agent.config.start == "rho" or from_rho:
-                return obs, None, None, None
+        # the fraction's draw only when it is on, so runs without it keep their random stream
+        from_rho = agent.config.start == "rho" or (
+            agent.config.rho_start_fraction > 0 and agent.rng.random() < agent.config.rho_start_fraction)
+        if from_rho:
+            return self._reset_from_rho(), None, None, None
+        if agent.config.start == "reach":
+            obs = self._reset_from_rho()
         if agent.config.candidates == "rho":
             sims, cand_obs = self._reset_candidates(agent.config.num_candidates)
         else:
@@ -84,10 +84,14 @@ class Collector:
         (sim_states, observations)."""
         sims, observations = [], []
         for _ in range(n):
-            obs, _ = self.env.reset(seed=int(self.agent.rng.integers(2**31)))
+            observations.append(self._reset_from_rho())
             sims.append(self.env.sim_state())
-            observations.append(obs)
         return np.stack(sims), np.stack(observations)
+
+    def _reset_from_rho(self) -> np.ndarray:
+        """The environment's own reset, seeded from the agent's stream: the first observation."""
+        obs, _ = self.env.reset(seed=int(self.agent.rng.integers(2**31)))
+        return obs
 
     def _step(self, obs, action, remaining: int) -> tuple[np.ndarray, float, bool, str | None]:
         """One environment step: (next_obs, reward, terminated, why the trajectory must end or None).
