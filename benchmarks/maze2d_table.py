@@ -134,8 +134,9 @@ PARTS = {
                 for m in ("var", "min")],
     "variants": [(t, "td3bc", m, v) for t in MAIN_TASKS for v in VARIANTS
                  for m in VARIANT_METHODS.get(v, ("finetune", "active"))],
-    # the appendix's fixed-initial-state variant, beside `main`'s finetune and active
-    "restricted": [(t, "td3bc", "restricted", "") for t in MAIN_TASKS],
+    # the appendix's fixed-initial-state variant, beside `main`'s finetune and active, under the
+    # presets and under the recipe that learns the mazes here (y25k-noterm; pick one with --variants)
+    "restricted": [(t, "td3bc", "restricted", v) for t in MAIN_TASKS for v in ABLATION_VARIANTS],
     # the zero-dataset ablation; always under protocol `online`
     "online": [(t, "td3bc", m, "") for t in ONLINE_TASKS for m in ("online-td3", "online-active")],
 }
