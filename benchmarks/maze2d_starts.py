@@ -5,7 +5,8 @@ benchmark run), so it works on a clean clone. For each run it prints how far the
 from the goal (in maze cells along the corridors), how fast the ball moved at the start,
 how many starts fell in the pruned region and the reward those found, and the reward the
 trajectories collected by start distance: the check of whether a start rule spends its budget
-where the reward is.
+where the reward is. For `restricted` runs (rho starts, then travel) also where the travels
+were sent, the states where their exploration began.
 
     python benchmarks/maze2d_starts.py benchmarks/runs/maze2d/maze2d-large-hard/td3bc-finetune+y25k/seed2 \
         benchmarks/runs/maze2d/maze2d-large-hard/td3bc-active+y25k-noterm/seed2
@@ -68,7 +69,25 @@ def start_summary(run_root: Path) -> dict:
             "median_goal_cells": float(np.median(dist)), "median_start_speed": float(np.median(speed)),
             "pruned_share": float(pruned.mean()), "pruned_reward": float(returns[pruned].sum()),
             "known_reward": float(returns[~pruned].sum()), "rewarded": int((returns > 0).sum()),
-            "reward": float(returns.sum()), "bins": bins}
+            "reward": float(returns.sum()), "bins": bins, "travel": travel_summary(task, trajectories)}
+
+
+def travel_summary(task, trajectories: list[dict]) -> dict | None:
+    """Under the "reach" start rule (method `restricted`) the trajectory starts at rho's reset and
+    exploration begins where the travel to `travel_target` ended: how far those targets lay from
+    the goal, how many lay in the pruned region (the targets are offline states), how many were
+    reached, and the reward of the reached ones. None for the other start rules."""
+    travelled = [t for t in trajectories if t.get("travel_target") is not None]
+    if not travelled:
+        return None
+    target = np.array([t["travel_target"] for t in travelled], np.float64)
+    reached = np.array([bool(t["travel_reached"]) for t in travelled])
+    returns = np.array([t["episode_return"] for t in travelled], np.float64)
+    return {"trajectories": len(travelled),
+            "median_goal_cells": float(np.median(goal_distance_cells(task.layout, target[:, :2]))),
+            "pruned_share": float(np.mean(task.inside_region(target.astype(np.float32)))),
+            "reached_share": float(reached.mean()), "reached_reward": float(returns[reached].sum()),
+            "median_travel_steps": float(np.median([t["travel_steps"] for t in travelled]))}
 
 
 def format_row(s: dict) -> str:
@@ -94,6 +113,15 @@ def main() -> int:
     print("|---" * (8 + len(DISTANCE_BINS)) + "|")
     for s in rows:
         print(format_row(s))
+    travelled = [s for s in rows if s["travel"]]
+    if travelled:  # restricted runs: where their exploration was sent
+        print("\n| run | travels | median cells to goal of the targets | targets in pruned region "
+              "| reached | reward of reached | median travel steps |\n" + "|---" * 7 + "|")
+        for s in travelled:
+            t = s["travel"]
+            print(f"| {s['run_name']} s{s['seed']} | {t['trajectories']} | {t['median_goal_cells']:.0f} | "
+                  f"{100 * t['pruned_share']:.0f}% | {100 * t['reached_share']:.0f}% | "
+                  f"{t['reached_reward']:.0f} | {t['median_travel_steps']:.0f} |")
     if args.json:
         atomic_write_json(args.json, rows)
     return 0

@@ -47,6 +47,28 @@ def test_start_summary_bins_starts_and_their_reward(starts, tmp_path):
     assert s["bins"][-1]["starts"] == 2 and s["bins"][-1]["reward"] == 0.0
     assert s["median_start_speed"] == 0.0 and s["seed"] == 3
     assert (s["pruned_reward"], s["known_reward"]) == (7.0, 0.0)  # the goal lies in the pruned region
+    assert s["travel"] is None  # no trajectory travelled
+
+
+def test_start_summary_reads_where_restricted_runs_travelled(starts, tmp_path):
+    task = get_task("maze2d-large-hard")
+    layout = task.layout
+    goal = [*layout.cell_to_xy(np.array(layout.goal_cell)), 0.0, 0.0]
+    cells = [[*layout.cell_to_xy(np.array(c)), 0.0, 0.0] for c in layout.free_cells]
+    known = next(o for o in cells if not task.inside_region(np.array(o, np.float32)))
+    run = tmp_path / "maze2d-large-hard" / "td3bc-restricted" / "seed0"
+    (run / "collected").mkdir(parents=True)
+    (run / "config.json").write_text(json.dumps({"task": "maze2d-large-hard", "seed": 0}))
+    trajectories = [
+        {**_trajectory(goal, 5.0), "travel_target": known, "travel_reached": True, "travel_steps": 30},
+        {**_trajectory(goal, 2.0), "travel_target": goal, "travel_reached": False, "travel_steps": 200}]
+    (run / "collected" / "epoch_001.json").write_text(json.dumps({"epoch": 1, "trajectories": trajectories}))
+    t = starts.start_summary(run)["travel"]
+    assert (t["trajectories"], t["pruned_share"], t["reached_share"]) == (2, 0.5, 0.5)
+    assert t["reached_reward"] == 5.0
+    assert t["median_travel_steps"] == 115.0
+    assert t["median_goal_cells"] == np.median(starts.goal_distance_cells(
+        layout, np.array([known[:2], goal[:2]])))
 
 
 def test_start_summary_names_a_run_without_collection(starts, tmp_path):
