@@ -111,13 +111,19 @@ VARIANTS = {
     # No (7.3 +- 4.8 over seeds 0-2, as A+U's 7.3; I+U 39.0; RESULTS.md, session 22).
     "y25k-noterm-rhomix": {"learner_steps_per_epoch": 25_000,
                            "agent_overrides": {**NO_EARLY_STOP, "rho_start_fraction": 0.5}},
+    # ... y25k-noterm with the restricted variant's travel capped at 400 steps instead of 200 (our
+    # diagnostic; the paper gives no cap): on the large mazes its goal policy reached 93-100% of the
+    # targets 0-3 cells away but 11-20% of those 8-11 cells away, whose reached travels took a
+    # median 163-178 steps, so the 200-step cap, not only the policy, may end most travels early.
+    "y25k-noterm-reach400": {"learner_steps_per_epoch": 25_000,
+                             "agent_overrides": {**NO_EARLY_STOP, "reach_max_steps": 400}},
 }
 # The methods each variant runs (default: finetune and active).
 VARIANT_METHODS = {"y25k": ("finetune", "active", "rnd"), "y25k-noterm": ("active",),
                    "y25k-recent0": ("active",), "y25k-unrewarded": ("active",),
                    "y25k-untilreward": ("active",), "y25k-untilreward-ln": ("active",),
                    "y25k-noterm-rest": ("active", "D+U"), "y25k-noterm-rhocand": ("active",),
-                   "y25k-noterm-rhomix": ("active",)}
+                   "y25k-noterm-rhomix": ("active",), "y25k-noterm-reach400": ("restricted",)}
 # The ablations (start x exploration, and the uncertainty metric) run under the presets and under
 # the recipe that learns the mazes on this machine (y25k-noterm: the paper's Y, no early stop;
 # RESULTS.md); pick one with --variants. Their A+U (and max metric) is the `active` run of the
