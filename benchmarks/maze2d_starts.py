@@ -6,7 +6,7 @@ from the goal (in maze cells along the corridors), how fast the ball moved at th
 how many starts fell in the pruned region and the reward those found, and the reward the
 trajectories collected by start distance: the check of whether a start rule spends its budget
 where the reward is. For `restricted` runs (rho starts, then travel) also where the travels
-were sent, the states where their exploration began.
+were sent and how many arrived (exploration begins at the target where a travel arrives).
 
     python benchmarks/maze2d_starts.py benchmarks/runs/maze2d/maze2d-large-hard/td3bc-finetune+y25k/seed2 \
         benchmarks/runs/maze2d/maze2d-large-hard/td3bc-active+y25k-noterm/seed2

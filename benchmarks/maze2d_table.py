@@ -115,6 +115,8 @@ VARIANTS = {
     # diagnostic; the paper gives no cap): on the large mazes its goal policy reached 93-100% of the
     # targets 0-3 cells away but 11-20% of those 8-11 cells away, whose reached travels took a
     # median 163-178 steps, so the 200-step cap, not only the policy, may end most travels early.
+    # More arrived (54%, from 35%), at 33% of the budget, and large-easy seed 0 learned less
+    # (-3.2 against 61.3; RESULTS.md, session 23).
     "y25k-noterm-reach400": {"learner_steps_per_epoch": 25_000,
                              "agent_overrides": {**NO_EARLY_STOP, "reach_max_steps": 400}},
 }
