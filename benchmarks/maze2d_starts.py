@@ -28,19 +28,27 @@ from activerl.tasks.registry import get_task
 
 # Start distance bins (maze cells to the goal cell): at the goal, near it, far from it.
 DISTANCE_BINS = ((0, 2), (3, 5), (6, 10**6))
+# Travel distance bins (maze cells from the reset to the travel target), restricted runs only.
+TRAVEL_BINS = ((0, 3), (4, 7), (8, 11), (12, 10**6))
+
+
+def corridor_cells(layout, from_xy: np.ndarray, to_xy: np.ndarray) -> np.ndarray:
+    """Moves along the free cells from each row of `from_xy`'s cell to the same row of `to_xy`'s
+    (0 within one cell)."""
+    cache: dict[tuple, int] = {}
+    out = np.empty(len(from_xy), np.int64)
+    for k, (a, b) in enumerate(zip(layout.xy_to_cell(from_xy), layout.xy_to_cell(to_xy), strict=True)):
+        pair = (int(a[0]), int(a[1])), (int(b[0]), int(b[1]))
+        if pair not in cache:
+            cache[pair] = 0 if pair[0] == pair[1] else len(plan_cells(layout, *pair))
+        out[k] = cache[pair]
+    return out
 
 
 def goal_distance_cells(layout, xy: np.ndarray) -> np.ndarray:
     """Moves along the free cells from each (x, y)'s cell to the goal cell (0 in the goal cell)."""
-    goal = tuple(int(v) for v in layout.goal_cell)
-    cache: dict[tuple[int, int], int] = {}
-    out = np.empty(len(xy), np.int64)
-    for k, cell in enumerate(layout.xy_to_cell(xy)):
-        c = (int(cell[0]), int(cell[1]))
-        if c not in cache:
-            cache[c] = 0 if c == goal else len(plan_cells(layout, c, goal))
-        out[k] = cache[c]
-    return out
+    goal_xy = layout.cell_to_xy(np.array(layout.goal_cell))
+    return corridor_cells(layout, xy, np.broadcast_to(goal_xy, np.shape(xy)))
 
 
 def start_summary(run_root: Path) -> dict:
@@ -76,18 +84,35 @@ def travel_summary(task, trajectories: list[dict]) -> dict | None:
     """Under the "reach" start rule (method `restricted`) the trajectory starts at rho's reset and
     exploration begins where the travel to `travel_target` ended: how far those targets lay from
     the goal, how many lay in the pruned region (the targets are offline states), how many were
-    reached, and the reward of the reached ones. None for the other start rules."""
+    reached (overall and by the corridor distance from the reset to the target), the share of the
+    steps spent travelling, the steps explored after it, and why the trajectories ended. None for
+    the other start rules."""
     travelled = [t for t in trajectories if t.get("travel_target") is not None]
     if not travelled:
         return None
+    start = np.array([t["start_observation"] for t in travelled], np.float64)
     target = np.array([t["travel_target"] for t in travelled], np.float64)
     reached = np.array([bool(t["travel_reached"]) for t in travelled])
     returns = np.array([t["episode_return"] for t in travelled], np.float64)
+    steps = np.array([t["travel_steps"] for t in travelled], np.int64)
+    lengths = np.array([t["length"] for t in travelled], np.int64)
+    far = corridor_cells(task.layout, start[:, :2], target[:, :2])
+    bins = []
+    for lo, hi in TRAVEL_BINS:
+        m = (far >= lo) & (far <= hi)
+        arrived = m & reached
+        bins.append({"cells": [lo, hi], "travels": int(m.sum()),
+                     "reached_share": float(reached[m].mean()) if m.any() else None,
+                     "median_reached_steps": float(np.median(steps[arrived])) if arrived.any() else None})
+    reasons = [t.get("stop_reason") for t in travelled]
     return {"trajectories": len(travelled),
             "median_goal_cells": float(np.median(goal_distance_cells(task.layout, target[:, :2]))),
             "pruned_share": float(np.mean(task.inside_region(target.astype(np.float32)))),
             "reached_share": float(reached.mean()), "reached_reward": float(returns[reached].sum()),
-            "median_travel_steps": float(np.median([t["travel_steps"] for t in travelled]))}
+            "median_travel_steps": float(np.median(steps)),
+            "budget_share": float(steps.sum() / lengths.sum()),
+            "median_explore_steps": float(np.median(lengths - steps)),
+            "stop_reasons": {r: reasons.count(r) for r in sorted(set(reasons), key=str)}, "bins": bins}
 
 
 def format_row(s: dict) -> str:
@@ -95,6 +120,20 @@ def format_row(s: dict) -> str:
     return (f"| {s['run_name']} s{s['seed']} | {s['trajectories']} | {s['median_goal_cells']:.0f} | "
             f"{s['median_start_speed']:.2f} | {100 * s['pruned_share']:.0f}%, {s['pruned_reward']:.0f} | "
             f"{s['known_reward']:.0f} | {cells} | {s['rewarded']} | {s['reward']:.0f} |")
+
+
+def format_travel_row(s: dict) -> str:
+    def num(v, scale=1.0):
+        return "-" if v is None else f"{scale * v:.0f}"
+
+    t = s["travel"]
+    reasons = ", ".join(f"{r} {n}" for r, n in t["stop_reasons"].items())
+    bins = " | ".join(f"{b['travels']}, {num(b['reached_share'], 100)}%, {num(b['median_reached_steps'])}"
+                      for b in t["bins"])
+    return (f"| {s['run_name']} s{s['seed']} | {t['trajectories']} | {t['median_goal_cells']:.0f} | "
+            f"{100 * t['pruned_share']:.0f}% | {100 * t['reached_share']:.0f}% | {t['reached_reward']:.0f} | "
+            f"{t['median_travel_steps']:.0f} | {100 * t['budget_share']:.0f}% | "
+            f"{t['median_explore_steps']:.0f} | {reasons} | {bins} |")
 
 
 def main() -> int:
@@ -115,13 +154,13 @@ def main() -> int:
         print(format_row(s))
     travelled = [s for s in rows if s["travel"]]
     if travelled:  # restricted runs: where their exploration was sent
+        bins = " | ".join(f"{lo}-{hi if hi < 10**6 else ''} cells: travels, reached, median steps"
+                          for lo, hi in TRAVEL_BINS)
         print("\n| run | travels | median cells to goal of the targets | targets in pruned region "
-              "| reached | reward of reached | median travel steps |\n" + "|---" * 7 + "|")
+              "| reached | reward of reached | median travel steps | budget on travel | median steps after "
+              f"| stop reasons | {bins} |\n" + "|---" * (10 + len(TRAVEL_BINS)) + "|")
         for s in travelled:
-            t = s["travel"]
-            print(f"| {s['run_name']} s{s['seed']} | {t['trajectories']} | {t['median_goal_cells']:.0f} | "
-                  f"{100 * t['pruned_share']:.0f}% | {100 * t['reached_share']:.0f}% | "
-                  f"{t['reached_reward']:.0f} | {t['median_travel_steps']:.0f} |")
+            print(format_travel_row(s))
     if args.json:
         atomic_write_json(args.json, rows)
     return 0

@@ -113,7 +113,7 @@ VARIANTS = {
                            "agent_overrides": {**NO_EARLY_STOP, "rho_start_fraction": 0.5}},
     # ... y25k-noterm with the restricted variant's travel capped at 400 steps instead of 200 (our
     # diagnostic; the paper gives no cap): on the large mazes its goal policy reached 93-100% of the
-    # targets 0-3 cells away but 11-20% of those 8-11 cells away, whose reached travels took a
+    # targets 0-3 cells away but 13-20% of those 8-11 cells away, whose reached travels took a
     # median 163-178 steps, so the 200-step cap, not only the policy, may end most travels early.
     # More arrived (54%, from 35%), at 33% of the budget, and large-easy seed 0 learned less
     # (-3.2 against 61.3; RESULTS.md, session 23).

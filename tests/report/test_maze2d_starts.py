@@ -60,8 +60,10 @@ def test_start_summary_reads_where_restricted_runs_travelled(starts, tmp_path):
     (run / "collected").mkdir(parents=True)
     (run / "config.json").write_text(json.dumps({"task": "maze2d-large-hard", "seed": 0}))
     trajectories = [
-        {**_trajectory(goal, 5.0), "travel_target": known, "travel_reached": True, "travel_steps": 30},
-        {**_trajectory(goal, 2.0), "travel_target": goal, "travel_reached": False, "travel_steps": 200}]
+        {**_trajectory(goal, 5.0), "length": 300, "stop_reason": "horizon",
+         "travel_target": known, "travel_reached": True, "travel_steps": 30},
+        {**_trajectory(goal, 2.0), "length": 800, "stop_reason": "horizon",
+         "travel_target": goal, "travel_reached": False, "travel_steps": 200}]
     (run / "collected" / "epoch_001.json").write_text(json.dumps({"epoch": 1, "trajectories": trajectories}))
     t = starts.start_summary(run)["travel"]
     assert (t["trajectories"], t["pruned_share"], t["reached_share"]) == (2, 0.5, 0.5)
@@ -69,6 +71,26 @@ def test_start_summary_reads_where_restricted_runs_travelled(starts, tmp_path):
     assert t["median_travel_steps"] == 115.0
     assert t["median_goal_cells"] == np.median(starts.goal_distance_cells(
         layout, np.array([known[:2], goal[:2]])))
+    assert t["budget_share"] == 230 / 1100 and t["median_explore_steps"] == (270 + 600) / 2
+    assert t["stop_reasons"] == {"horizon": 2}
+    far = starts.corridor_cells(layout, np.array([goal[:2]]), np.array([known[:2]]))[0]
+    assert far > 0  # from the goal (the reset) to a cell of the data's region
+    (hit,) = [b for b in t["bins"] if b["cells"][0] <= far <= b["cells"][1]]
+    assert hit["travels"] == 1 and hit["reached_share"] == 1.0 and hit["median_reached_steps"] == 30.0
+    at_goal = t["bins"][0]  # the second travel: reset and target in the goal cell, not reached
+    assert (at_goal["travels"], at_goal["reached_share"], at_goal["median_reached_steps"]) == (1, 0.0, None)
+    assert sum(b["travels"] for b in t["bins"]) == 2
+
+
+def test_corridor_cells_are_symmetric_and_zero_within_a_cell(starts):
+    layout = get_task("maze2d-large-hard").layout
+    free = [layout.cell_to_xy(np.array(c)) for c in layout.free_cells]
+    a, b = np.array(free[:5]), np.array(free[-5:])
+    there, back = starts.corridor_cells(layout, a, b), starts.corridor_cells(layout, b, a)
+    assert (there == back).all() and (there > 0).all()
+    assert (starts.corridor_cells(layout, a, a) == 0).all()
+    with pytest.raises(ValueError):  # rows must pair up
+        starts.corridor_cells(layout, a, b[:3])
 
 
 def test_start_summary_names_a_run_without_collection(starts, tmp_path):
