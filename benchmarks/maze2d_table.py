@@ -119,13 +119,21 @@ VARIANTS = {
     # (-3.2 against 61.3; RESULTS.md, session 23).
     "y25k-noterm-reach400": {"learner_steps_per_epoch": 25_000,
                              "agent_overrides": {**NO_EARLY_STOP, "reach_max_steps": 400}},
+    # ... y25k-noterm with the restricted variant's travel only from a reset that is known
+    # (AgentConfig.travel_only_from_known, our extension): on large-hard 75-78% of rho's resets lie
+    # in the pruned region, which the travel to an offline state walks back out of (restricted
+    # -2.1 and -1.1 on seeds 0-1), while rho starts with the uncertainty exploration learn (I+U
+    # 35.0 and 36.9); from an unknown reset the exploration begins at once.
+    "y25k-noterm-gated": {"learner_steps_per_epoch": 25_000,
+                          "agent_overrides": {**NO_EARLY_STOP, "travel_only_from_known": True}},
 }
 # The methods each variant runs (default: finetune and active).
 VARIANT_METHODS = {"y25k": ("finetune", "active", "rnd"), "y25k-noterm": ("active",),
                    "y25k-recent0": ("active",), "y25k-unrewarded": ("active",),
                    "y25k-untilreward": ("active",), "y25k-untilreward-ln": ("active",),
                    "y25k-noterm-rest": ("active", "D+U"), "y25k-noterm-rhocand": ("active",),
-                   "y25k-noterm-rhomix": ("active",), "y25k-noterm-reach400": ("restricted",)}
+                   "y25k-noterm-rhomix": ("active",), "y25k-noterm-reach400": ("restricted",),
+                   "y25k-noterm-gated": ("restricted",)}
 # The ablations (start x exploration, and the uncertainty metric) run under the presets and under
 # the recipe that learns the mazes on this machine (y25k-noterm: the paper's Y, no early stop;
 # RESULTS.md); pick one with --variants. Their A+U (and max metric) is the `active` run of the

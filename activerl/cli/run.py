@@ -40,6 +40,7 @@ class RunArgs:
     rho_start_fraction: float | None = None  # active/random starts: this share starts from rho instead
     reach_tolerance: float | None = None  # restricted: override the travel tolerance (maze: (x, y) units)
     reach_max_steps: int | None = None  # restricted: override the travel-step cap
+    travel_only_from_known: bool | None = None  # restricted: no travel from a reset that is unknown
     learner_set: tuple[str, ...] = ()  # learner config fields, FIELD=VALUE (e.g. critic_layer_norm=true)
     model_set: tuple[str, ...] = ()  # uncertainty-model config fields, FIELD=VALUE (e.g. num_members=3)
     variant: str | None = None  # label runs that depart from the preset: dir `<learner>-<method>+<variant>`
@@ -50,7 +51,8 @@ class RunArgs:
 TOP_LEVEL = ("epochs", "steps_per_epoch", "offline_steps", "learner_steps_per_epoch", "model_fit_steps",
              "model_refit_steps", "eval_episodes", "num_samples", "learner_online_fraction", "variant")
 AGENT_LEVEL = ("epsilon", "noise_scale", "threshold_percentile", "max_trajectory_steps", "termination",
-               "start_at_rest", "candidates", "rho_start_fraction", "reach_tolerance", "reach_max_steps")
+               "start_at_rest", "candidates", "rho_start_fraction", "reach_tolerance", "reach_max_steps",
+               "travel_only_from_known")
 
 
 def _parse_value(raw: str, default, flag: str, name: str):

@@ -118,6 +118,10 @@ class ActiveAgent:
     def state_uncertainties(self, observations: np.ndarray, chunk: int = 8192) -> np.ndarray:
         return score_in_chunks(self._state_uncertainty, self.model_state, observations, chunk)
 
+    def is_known(self, obs: np.ndarray) -> bool:
+        """The stop rule's test: the state's uncertainty is below the threshold."""
+        return bool(self.state_uncertainties(np.asarray(obs)[None])[0] < self.threshold)
+
     def fit_threshold(self) -> float:
         """Threshold = a percentile of the uncertainties of the agent's own states (its buffer:
         offline data plus what it collected), never of data it does not have."""

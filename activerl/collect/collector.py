@@ -65,6 +65,8 @@ class Collector:
             return self._reset_from_rho(), None, None, None
         if agent.config.start == "reach":
             obs = self._reset_from_rho()
+            if agent.config.travel_only_from_known and not agent.is_known(obs):
+                return obs, None, None, None  # already somewhere unknown: explore from here
         if agent.config.candidates == "rho":
             sims, cand_obs = self._reset_candidates(agent.config.num_candidates)
         else:

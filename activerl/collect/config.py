@@ -73,6 +73,11 @@ class AgentConfig:
     # `min_trajectory_steps` and `max_trajectory_steps` count exploration steps only.
     reach_tolerance: float = 0.5
     reach_max_steps: int = 200
+    # "reach" only: travel only when rho's reset is known (uncertainty below the threshold, the
+    # stop rule's test); from an unknown reset the exploration begins where the agent is (our
+    # extension: on maze2d-large-hard rho puts most resets in the pruned region, which the travel
+    # to an offline state walks back out of; rho starts with the uncertainty exploration learn there).
+    travel_only_from_known: bool = False
 
     def validate(self) -> None:
         """Raise a ValueError naming the first bad field."""
@@ -96,6 +101,8 @@ class AgentConfig:
             if value != default and self.start not in ("active", "random"):
                 raise ValueError(f"`{name}` = {value!r} needs start 'active' or 'random', "
                                  f"actually: {self.start!r}")
+        if self.travel_only_from_known and self.start != "reach":
+            raise ValueError(f"`travel_only_from_known` needs start 'reach', actually: {self.start!r}")
         if not 0.0 <= self.rho_start_fraction <= 1.0:
             raise ValueError(f"Expect `rho_start_fraction` in [0, 1], actually: {self.rho_start_fraction}")
         if not 0.0 <= self.epsilon <= 1.0:

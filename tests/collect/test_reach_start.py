@@ -104,3 +104,26 @@ def test_reach_needs_a_goal_policy_and_clusters():
         AgentConfig(reach_max_steps=-1).validate()
     with pytest.raises(ValueError, match="reach_tolerance"):
         AgentConfig(reach_tolerance=-0.1).validate()
+
+
+@pytest.mark.parametrize("threshold, travels", [(0.5, True), (-0.5, False)])
+def test_travel_only_from_known_skips_the_travel_from_an_unknown_reset(threshold, travels):
+    # rho's reset is x = 0, whose uncertainty is 0: known under a threshold of 0.5, unknown under -0.5
+    task = LineTask(horizon=50)
+    agent = make_agent(task, travel_only_from_known=True)
+    agent.threshold = threshold
+    t, records = Collector(task, task.make_env(), agent).collect(40, 0)
+    assert len(t) == 40 and sum(r.length for r in records) == 40
+    for r in records:
+        assert (r.travel_target is not None) == travels
+        assert (r.candidates_max_uncertainty is not None) == travels  # no candidates drawn without travel
+        if not travels:
+            assert r.travel_steps == 0 and r.travel_reached is None
+            assert np.allclose(t.actions[:r.length], -0.5)  # pi from the reset at once (epsilon 0)
+    if travels:
+        assert records[0].travel_steps > 0
+
+
+def test_travel_only_from_known_needs_the_reach_start():
+    with pytest.raises(ValueError, match="travel_only_from_known"):
+        AgentConfig(start="active", travel_only_from_known=True).validate()
