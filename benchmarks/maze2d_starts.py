@@ -85,11 +85,14 @@ def travel_summary(task, trajectories: list[dict]) -> dict | None:
     exploration begins where the travel to `travel_target` ended: how far those targets lay from
     the goal, how many lay in the pruned region (the targets are offline states), how many were
     reached (overall and by the corridor distance from the reset to the target), the share of the
-    steps spent travelling, the steps explored after it, and why the trajectories ended. None for
-    the other start rules."""
+    steps spent travelling, the steps explored after it, and why the trajectories ended; and the
+    trajectories that did not travel (`travel_only_from_known`: the reset was unknown), their
+    reward and how many of them began in the pruned region. None for the other start rules."""
     travelled = [t for t in trajectories if t.get("travel_target") is not None]
     if not travelled:
         return None
+    stayed = [t for t in trajectories if t.get("travel_target") is None]
+    stayed_starts = np.array([t["start_observation"] for t in stayed], np.float32)
     start = np.array([t["start_observation"] for t in travelled], np.float64)
     target = np.array([t["travel_target"] for t in travelled], np.float64)
     reached = np.array([bool(t["travel_reached"]) for t in travelled])
@@ -112,7 +115,9 @@ def travel_summary(task, trajectories: list[dict]) -> dict | None:
             "median_travel_steps": float(np.median(steps)),
             "budget_share": float(steps.sum() / lengths.sum()),
             "median_explore_steps": float(np.median(lengths - steps)),
-            "stop_reasons": {r: reasons.count(r) for r in sorted(set(reasons), key=str)}, "bins": bins}
+            "stop_reasons": {r: reasons.count(r) for r in sorted(set(reasons), key=str)}, "bins": bins,
+            "untravelled": len(stayed), "untravelled_reward": float(sum(t["episode_return"] for t in stayed)),
+            "untravelled_pruned_share": float(np.mean(task.inside_region(stayed_starts))) if stayed else None}
 
 
 def format_row(s: dict) -> str:
@@ -133,7 +138,8 @@ def format_travel_row(s: dict) -> str:
     return (f"| {s['run_name']} s{s['seed']} | {t['trajectories']} | {t['median_goal_cells']:.0f} | "
             f"{100 * t['pruned_share']:.0f}% | {100 * t['reached_share']:.0f}% | {t['reached_reward']:.0f} | "
             f"{t['median_travel_steps']:.0f} | {100 * t['budget_share']:.0f}% | "
-            f"{t['median_explore_steps']:.0f} | {reasons} | {bins} |")
+            f"{t['median_explore_steps']:.0f} | {reasons} | {bins} | {t['untravelled']}, "
+            f"{num(t['untravelled_pruned_share'], 100)}%, {t['untravelled_reward']:.0f} |")
 
 
 def main() -> int:
@@ -158,7 +164,8 @@ def main() -> int:
                           for lo, hi in TRAVEL_BINS)
         print("\n| run | travels | median cells to goal of the targets | targets in pruned region "
               "| reached | reward of reached | median travel steps | budget on travel | median steps after "
-              f"| stop reasons | {bins} |\n" + "|---" * (10 + len(TRAVEL_BINS)) + "|")
+              f"| stop reasons | {bins} | no travel: trajectories, in pruned region, reward |\n"
+              + "|---" * (11 + len(TRAVEL_BINS)) + "|")
         for s in travelled:
             print(format_travel_row(s))
     if args.json:

@@ -63,7 +63,10 @@ def test_start_summary_reads_where_restricted_runs_travelled(starts, tmp_path):
         {**_trajectory(goal, 5.0), "length": 300, "stop_reason": "horizon",
          "travel_target": known, "travel_reached": True, "travel_steps": 30},
         {**_trajectory(goal, 2.0), "length": 800, "stop_reason": "horizon",
-         "travel_target": goal, "travel_reached": False, "travel_steps": 200}]
+         "travel_target": goal, "travel_reached": False, "travel_steps": 200},
+        # travel_only_from_known: a reset that was unknown, explored from where it was
+        {**_trajectory(goal, 7.0), "length": 800, "stop_reason": "horizon",
+         "travel_target": None, "travel_reached": None, "travel_steps": 0}]
     (run / "collected" / "epoch_001.json").write_text(json.dumps({"epoch": 1, "trajectories": trajectories}))
     t = starts.start_summary(run)["travel"]
     assert (t["trajectories"], t["pruned_share"], t["reached_share"]) == (2, 0.5, 0.5)
@@ -80,6 +83,7 @@ def test_start_summary_reads_where_restricted_runs_travelled(starts, tmp_path):
     at_goal = t["bins"][0]  # the second travel: reset and target in the goal cell, not reached
     assert (at_goal["travels"], at_goal["reached_share"], at_goal["median_reached_steps"]) == (1, 0.0, None)
     assert sum(b["travels"] for b in t["bins"]) == 2
+    assert (t["untravelled"], t["untravelled_reward"], t["untravelled_pruned_share"]) == (1, 7.0, 1.0)
 
 
 def test_corridor_cells_are_symmetric_and_zero_within_a_cell(starts):
