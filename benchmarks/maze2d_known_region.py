@@ -37,7 +37,8 @@ SAMPLE = 20_000  # states scored per set (AgentConfig.threshold_sample_size)
 
 def candidate_ratios(run_root: Path) -> list[tuple[int, float, float, int]]:
     """Per epoch: (epoch, median candidates-median / threshold, median candidates-max / threshold,
-    trajectories). Reads `collected/epoch_*.json` only."""
+    trajectories), over the trajectories that drew candidates (epochs without one are left out).
+    Reads `collected/epoch_*.json` only."""
     run = RunDir(run_root)
     run = RunDir(run.same_as() or run.root)  # an alias reads the run it names, as the report does
     files = sorted((run.root / "collected").glob("epoch_*.json"))
@@ -47,11 +48,14 @@ def candidate_ratios(run_root: Path) -> list[tuple[int, float, float, int]]:
     for f in files:
         record = read_json(f)
         tr = [t for t in record["trajectories"] if t.get("candidates_median_uncertainty") is not None]
-        if not tr:
-            raise ValueError(f"{f}: no trajectory has `candidates_median_uncertainty` (a run from rho?)")
+        if not tr:  # every start from rho this epoch (restricted with travel_only_from_known)
+            continue
         med = np.median([t["candidates_median_uncertainty"] / t["threshold"] for t in tr])
         top = np.median([t["candidates_max_uncertainty"] / t["threshold"] for t in tr])
         rows.append((int(record["epoch"]), float(med), float(top), len(tr)))
+    if not rows:
+        raise ValueError(f"{run.root / 'collected'}: no trajectory has `candidates_median_uncertainty` "
+                         "(a run from rho?)")
     return rows
 
 

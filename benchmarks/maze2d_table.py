@@ -123,7 +123,8 @@ VARIANTS = {
     # (AgentConfig.travel_only_from_known, our extension): on large-hard 75-78% of rho's resets lie
     # in the pruned region, which the travel to an offline state walks back out of (restricted
     # -2.1 and -1.1 on seeds 0-1), while rho starts with the uncertainty exploration learn (I+U
-    # 35.0 and 36.9); from an unknown reset the exploration begins at once.
+    # 35.0 and 36.9); from an unknown reset the exploration begins at once. It learned on one seed
+    # of three (-3.0, 20.7, -2.2), and medium-easy seed 0 less than restricted (RESULTS.md, session 24).
     "y25k-noterm-gated": {"learner_steps_per_epoch": 25_000,
                           "agent_overrides": {**NO_EARLY_STOP, "travel_only_from_known": True}},
 }

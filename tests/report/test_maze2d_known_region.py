@@ -20,14 +20,14 @@ def test_candidate_ratios_are_per_epoch_medians_over_trajectories(known, tmp_pat
     t = lambda med, top, thr: {"candidates_median_uncertainty": med, "candidates_max_uncertainty": top,  # noqa: E731
                                "threshold": thr}
     _epoch(tmp_path, 1, [t(30.0, 60.0, 2.0), t(20.0, 80.0, 2.0), t(40.0, 100.0, 2.0)])
-    _epoch(tmp_path, 2, [t(2.0, 4.0, 2.0), t(1.0, 2.0, 2.0)])
+    _epoch(tmp_path, 2, [t(2.0, 4.0, 2.0), t(1.0, 2.0, 2.0), t(None, None, 2.0)])
+    _epoch(tmp_path, 3, [t(None, None, 2.0)])  # every start from rho: no row
     rows = known.candidate_ratios(tmp_path)
-    assert rows[0] == (1, 15.0, 40.0, 3)
-    assert rows[1] == (2, 0.75, 1.5, 2)
+    assert rows == [(1, 15.0, 40.0, 3), (2, 0.75, 1.5, 2)]
 
 
 def test_candidate_ratios_refuse_a_run_that_started_from_rho(known, tmp_path):
     _epoch(tmp_path, 1, [{"candidates_median_uncertainty": None, "candidates_max_uncertainty": None,
                           "threshold": 1.0}])
-    with pytest.raises(ValueError, match="epoch_001.json"):
+    with pytest.raises(ValueError, match="collected"):
         known.candidate_ratios(tmp_path)
