@@ -119,8 +119,10 @@ class ActiveAgent:
         return score_in_chunks(self._state_uncertainty, self.model_state, observations, chunk)
 
     def is_known(self, obs: np.ndarray) -> bool:
-        """The stop rule's test: the state's uncertainty is below the threshold."""
-        return bool(self.state_uncertainties(np.asarray(obs)[None])[0] < self.threshold)
+        """The stop rule's test: the state's uncertainty (kept in `last_state_uncertainty`) is
+        below the threshold."""
+        self.last_state_uncertainty = float(self.state_uncertainties(np.asarray(obs)[None])[0])
+        return self.last_state_uncertainty < self.threshold
 
     def fit_threshold(self) -> float:
         """Threshold = a percentile of the uncertainties of the agent's own states (its buffer:
@@ -195,7 +197,7 @@ class ActiveAgent:
         "uncertainty-unrewarded" does not stop on a rewarding step); `rewarded` says whether any
         step of this trajectory so far earned reward (rule "uncertainty-until-reward" then never
         stops it). (Terminal states and the horizon are the caller's to see.)"""
-        self.last_state_uncertainty = float(self.state_uncertainties(np.asarray(obs)[None])[0])
+        known = self.is_known(obs)  # scored on every call: the collector logs the uncertainty
         rule = self.config.termination
         if rule == "uncertainty-until-reward" and (rewarded or reward > 0):
             return False
@@ -206,7 +208,7 @@ class ActiveAgent:
             return False
         if rule == "uncertainty-unrewarded" and reward > 0:
             return False
-        return self.last_state_uncertainty < self.threshold
+        return known
 
     # --- tell ---
     def observe(self, obs, action, reward, next_obs, terminal: bool, timeout: bool) -> None:

@@ -94,15 +94,17 @@ class AgentConfig:
         if self.candidates not in CANDIDATE_SOURCES:
             raise ValueError(f"unknown `candidates` {self.candidates!r}; "
                              f"known: {', '.join(CANDIDATE_SOURCES)}")
-        # options of the candidates a start is chosen from: only the rules that start at one
-        for name, value, default in (("candidates", self.candidates, "rho-hat"),
-                                     ("start_at_rest", self.start_at_rest, False),
-                                     ("rho_start_fraction", self.rho_start_fraction, 0.0)):
-            if value != default and self.start not in ("active", "random"):
-                raise ValueError(f"`{name}` = {value!r} needs start 'active' or 'random', "
+        # options that only some start rules use: those of the candidates a start is chosen from
+        # (the rules that start at one), and the travel's (the rule that travels)
+        chosen, travels = ("active", "random"), ("reach",)
+        for name, value, default, starts in (("candidates", self.candidates, "rho-hat", chosen),
+                                             ("start_at_rest", self.start_at_rest, False, chosen),
+                                             ("rho_start_fraction", self.rho_start_fraction, 0.0, chosen),
+                                             ("travel_only_from_known", self.travel_only_from_known, False,
+                                              travels)):
+            if value != default and self.start not in starts:
+                raise ValueError(f"`{name}` = {value!r} needs start {' or '.join(map(repr, starts))}, "
                                  f"actually: {self.start!r}")
-        if self.travel_only_from_known and self.start != "reach":
-            raise ValueError(f"`travel_only_from_known` needs start 'reach', actually: {self.start!r}")
         if not 0.0 <= self.rho_start_fraction <= 1.0:
             raise ValueError(f"Expect `rho_start_fraction` in [0, 1], actually: {self.rho_start_fraction}")
         if not 0.0 <= self.epsilon <= 1.0:
