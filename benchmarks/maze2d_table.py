@@ -127,6 +127,13 @@ VARIANTS = {
     # of three (-3.0, 20.7, -2.2), and medium-easy seed 0 less than restricted (RESULTS.md, session 24).
     "y25k-noterm-gated": {"learner_steps_per_epoch": 25_000,
                           "agent_overrides": {**NO_EARLY_STOP, "travel_only_from_known": True}},
+    # ... y25k-noterm with the uncertainty exploration's candidate actions spread over the whole
+    # action box (beta = 1.0 in unit space; the paper's grid ends at 0.5, its maze choice 0.3): on
+    # large-hard A+R (uniform actions from the active starts) learned on seeds 0-1 and covered the
+    # pruned cells evenly, while A+U and A+P, whose actions stay near pi(s), spent their steps in a
+    # few of them (RESULTS.md, session 25). Does the uncertainty choice among wide candidates learn?
+    "y25k-noterm-beta1": {"learner_steps_per_epoch": 25_000,
+                          "agent_overrides": {**NO_EARLY_STOP, "noise_scale": 1.0}},
 }
 # The methods each variant runs (default: finetune and active).
 VARIANT_METHODS = {"y25k": ("finetune", "active", "rnd"), "y25k-noterm": ("active",),
@@ -134,7 +141,7 @@ VARIANT_METHODS = {"y25k": ("finetune", "active", "rnd"), "y25k-noterm": ("activ
                    "y25k-untilreward": ("active",), "y25k-untilreward-ln": ("active",),
                    "y25k-noterm-rest": ("active", "D+U"), "y25k-noterm-rhocand": ("active",),
                    "y25k-noterm-rhomix": ("active",), "y25k-noterm-reach400": ("restricted",),
-                   "y25k-noterm-gated": ("restricted",)}
+                   "y25k-noterm-gated": ("restricted",), "y25k-noterm-beta1": ("active",)}
 # The ablations (start x exploration, and the uncertainty metric) run under the presets and under
 # the recipe that learns the mazes on this machine (y25k-noterm: the paper's Y, no early stop;
 # RESULTS.md); pick one with --variants. Their A+U (and max metric) is the `active` run of the
