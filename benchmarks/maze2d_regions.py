@@ -10,8 +10,13 @@ episode is cut at its first entry into the pruned region). Two readings per run:
   evaluation seeds (the env's reset only; no policy is run), so this reads `metrics.jsonl` alone;
 - collection (from `collected/epoch_*.npz`, written by runs since session 18): the share of
   collected steps in the data's region, the steps that cross out of it, and the trajectories
-  that are in it at some step and earn reward later ("out to the goal"): the demonstrations
-  of leaving the data's region towards the goal that the evaluation's starts there need.
+  that are in it at some step and earn reward later ("out to the goal": whole demonstrations
+  of leaving the data's region for the goal; the learner can also stitch them from pieces);
+  and how evenly the collected steps in the pruned region spread over its cells (the effective
+  number of cells: exp of the entropy of the steps' cell distribution; as many as the region's
+  free cells when every cell holds as many steps) and the share of steps slower than 0.5 (a ball
+  held against a wall or at rest): an exploration that stays near the policy's actions can spend
+  its budget in a few cells.
 
     python benchmarks/maze2d_regions.py benchmarks/runs/maze2d/maze2d-large-hard/td3bc-I+U+y25k-noterm/seed*
     python benchmarks/maze2d_regions.py RUN_DIR ... --last 4 --json regions.json
@@ -30,6 +35,9 @@ from activerl.experiment.loop import eval_seed
 from activerl.experiment.run_dir import RunDir
 from activerl.files import atomic_write_json, read_json, read_jsonl
 from activerl.tasks.registry import get_task
+
+# A collected step slower than this (maze units per second; the velocity limit is 5) counts as slow.
+SLOW_SPEED = 0.5
 
 
 def evaluation_starts(task, seed: int, epoch: int, n_episodes: int) -> np.ndarray:
@@ -50,6 +58,23 @@ def out_to_reward(in_data_region: np.ndarray, rewards: np.ndarray, episode_ids: 
         inside, rewarded = np.flatnonzero(in_data_region[mine]), np.flatnonzero(rewards[mine] > 0)
         count += bool(len(inside) and len(rewarded) and rewarded[-1] > inside[0])
     return count
+
+
+def effective_cells(cells: np.ndarray) -> float | None:
+    """exp(entropy) of the distribution of rows of `cells` [n, 2]: the number of equally visited
+    cells that spread as evenly (None for no rows)."""
+    if not len(cells):
+        return None
+    _, counts = np.unique(cells, axis=0, return_counts=True)
+    p = counts / counts.sum()
+    return float(np.exp(-(p * np.log(p)).sum()))
+
+
+def pruned_free_cells(task) -> int:
+    """The free maze cells whose centre lies in the pruned region."""
+    centres = task.layout.cell_to_xy(np.array(task.layout.free_cells))
+    states = np.concatenate([centres, np.zeros_like(centres)], axis=1).astype(np.float32)
+    return int(np.asarray(task.inside_region(states), bool).sum())
 
 
 def region_summary(run_root: Path, last: int = 8) -> dict:
@@ -77,17 +102,23 @@ def region_summary(run_root: Path, last: int = 8) -> dict:
            "eval_data_region_episodes": len(data_scores), "collected_steps": 0}
     files = sorted((run.root / "collected").glob("epoch_[0-9][0-9][0-9].npz"))
     if files:
-        steps = crossings = out_trajectories = in_data = 0
+        steps = crossings = out_trajectories = in_data = slow = 0
+        pruned_cells = []
         for f in files:
             z = np.load(f)
-            here = ~np.asarray(task.inside_region(z["observations"].astype(np.float32)), bool)
+            obs = z["observations"].astype(np.float32)
+            here = ~np.asarray(task.inside_region(obs), bool)
             there = ~np.asarray(task.inside_region(z["next_observations"].astype(np.float32)), bool)
             steps += len(here)
             in_data += int(here.sum())
             crossings += int((here & ~there).sum())
             out_trajectories += out_to_reward(here, z["rewards"], z["episode_ids"])
+            slow += int((np.linalg.norm(obs[:, 2:4], axis=1) < SLOW_SPEED).sum())
+            pruned_cells.append(np.asarray(task.layout.xy_to_cell(obs[~here, :2])).reshape(-1, 2))
         out.update(collected_steps=steps, data_region_share=in_data / steps, crossings_out=crossings,
-                   out_to_reward=out_trajectories)
+                   out_to_reward=out_trajectories, slow_share=slow / steps,
+                   pruned_cells_effective=effective_cells(np.concatenate(pruned_cells)),
+                   pruned_cells_free=pruned_free_cells(task))
     return out
 
 
@@ -99,8 +130,10 @@ def format_row(s: dict) -> str:
     def num(v):
         return "-" if v is None else f"{v:.1f}"
 
-    collected = (f"{100 * s['data_region_share']:.0f}% | {s['crossings_out']} | {s['out_to_reward']}"
-                 if s["collected_steps"] else "- | - | -")
+    collected = (f"{100 * s['data_region_share']:.0f}% | {s['crossings_out']} | {s['out_to_reward']} | "
+                 f"{num(s['pruned_cells_effective'])} of {s['pruned_cells_free']} | "
+                 f"{100 * s['slow_share']:.0f}%"
+                 if s["collected_steps"] else "- | - | - | - | -")
     return (f"| {s['run_name']} s{s['seed']} | {s['final']:.1f} | {num(s['eval_data_region'])} "
             f"({s['eval_data_region_episodes']}) | {num(s['eval_pruned_region'])} | {collected} |")
 
@@ -117,7 +150,8 @@ def main() -> int:
         sys.exit(str(e))
     columns = ["run", "final", f"eval from the data's region, last {args.last} epochs (episodes)",
                "eval from the pruned region", "collected steps in the data's region", "crossings out of it",
-               "trajectories out to the goal"]
+               "trajectories out to the goal", "pruned region's cells, effective",
+               f"steps slower than {SLOW_SPEED}"]
     print("\n".join(["| " + " | ".join(columns) + " |", "|---" * len(columns) + "|", *map(format_row, rows)]))
     if args.json:
         atomic_write_json(args.json, rows)

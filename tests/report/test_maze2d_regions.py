@@ -22,6 +22,14 @@ def test_out_to_reward_needs_the_data_region_before_the_reward(regions):
     assert regions.out_to_reward(in_data[:0], rewards[:0], episodes[:0]) == 0
 
 
+def test_effective_cells_counts_equally_visited_cells(regions):
+    a, b = [1, 1], [2, 5]
+    assert regions.effective_cells(np.array([a, a, b, b])) == pytest.approx(2.0)
+    assert regions.effective_cells(np.array([a, a, a])) == pytest.approx(1.0)
+    assert 1.0 < regions.effective_cells(np.array([a, a, a, b])) < 2.0  # uneven: fewer than 2
+    assert regions.effective_cells(np.zeros((0, 2))) is None
+
+
 def test_region_summary_splits_the_evaluation_by_where_episodes_started(regions, tmp_path):
     task = get_task("maze2d-large-hard")
     run = tmp_path / "maze2d-large-hard" / "td3bc-active" / "seed3"
@@ -47,6 +55,10 @@ def test_region_summary_splits_the_evaluation_by_where_episodes_started(regions,
     s = regions.region_summary(run, last=2)
     assert (s["collected_steps"], s["crossings_out"], s["out_to_reward"]) == (3, 1, 1)
     assert s["data_region_share"] == pytest.approx(1 / 3)
+    # the two pruned-region steps sit in the goal's cell, at rest; the large maze's pruned region
+    # (D4RL column > 3.4) holds the free cells of columns 4-10
+    assert s["pruned_cells_effective"] == pytest.approx(1.0) and s["slow_share"] == 1.0
+    assert s["pruned_cells_free"] == sum(c[1] >= 4 for c in task.layout.free_cells)
     with pytest.raises(ValueError, match="last"):
         regions.region_summary(run, last=0)
 
