@@ -132,6 +132,8 @@ VARIANTS = {
     # large-hard A+R (uniform actions from the active starts) learned on seeds 0-1 and covered the
     # pruned cells evenly, while A+U and A+P, whose actions stay near pi(s), spent their steps in a
     # few of them (RESULTS.md, session 25). Does the uncertainty choice among wide candidates learn?
+    # On large-hard seeds 0-1, yes (final 40.5 and 1.0, best 40.5 and 60.2; A+U 7.7 and 3.0), not
+    # by A+R's even coverage; medium-easy seed 0 less than beta 0.3 (85.2 against 105.6).
     "y25k-noterm-beta1": {"learner_steps_per_epoch": 25_000,
                           "agent_overrides": {**NO_EARLY_STOP, "noise_scale": 1.0}},
 }
