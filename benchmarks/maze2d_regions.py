@@ -71,10 +71,9 @@ def effective_cells(cells: np.ndarray) -> float | None:
 
 
 def pruned_free_cells(task) -> int:
-    """The free maze cells whose centre lies in the pruned region."""
+    """The free maze cells whose centre lies in the (task's, not None) pruned region."""
     centres = task.layout.cell_to_xy(np.array(task.layout.free_cells))
-    states = np.concatenate([centres, np.zeros_like(centres)], axis=1).astype(np.float32)
-    return int(np.asarray(task.inside_region(states), bool).sum())
+    return int(task.region.contains(task.layout, centres).sum())
 
 
 def region_summary(run_root: Path, last: int = 8) -> dict:
