@@ -70,10 +70,17 @@ def effective_cells(cells: np.ndarray) -> float | None:
     return float(np.exp(-(p * np.log(p)).sum()))
 
 
-def pruned_free_cells(task) -> int:
-    """The free maze cells whose centre lies in the (task's, not None) pruned region."""
-    centres = task.layout.cell_to_xy(np.array(task.layout.free_cells))
-    return int(task.region.contains(task.layout, centres).sum())
+def pruned_free_cells(task, grid: int = 20) -> int:
+    """The free maze cells that the (task's, not None) pruned region reaches: any point of the
+    cell's unit square inside it, tested on a grid x grid lattice of points in the square. A
+    region edge can cut a cell (large-easy's y > 7 halves the cells of column 7), and a collected
+    step in the region counts in its own cell, so counting only the cells whose centre is inside
+    would undercount the cells the steps can spread over."""
+    offsets = (np.arange(grid) + 0.5) / grid - 0.5
+    dx, dy = np.meshgrid(offsets, offsets)
+    centres = task.layout.cell_to_xy(np.array(task.layout.free_cells))  # [cells, 2]
+    points = centres[:, None, :] + np.stack([dx.ravel(), dy.ravel()], axis=-1)[None]
+    return int(task.region.contains(task.layout, points).any(axis=1).sum())
 
 
 def region_summary(run_root: Path, last: int = 8) -> dict:

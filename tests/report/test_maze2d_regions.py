@@ -56,11 +56,20 @@ def test_region_summary_splits_the_evaluation_by_where_episodes_started(regions,
     assert (s["collected_steps"], s["crossings_out"], s["out_to_reward"]) == (3, 1, 1)
     assert s["data_region_share"] == pytest.approx(1 / 3)
     # the two pruned-region steps sit in the goal's cell, at rest; the large maze's pruned region
-    # (D4RL column > 3.4) holds the free cells of columns 4-10
+    # (D4RL column > 3.4) reaches the free cells of columns 4-10 and the edge of column 3's (2.5-3.5)
     assert s["pruned_cells_effective"] == pytest.approx(1.0) and s["slow_share"] == 1.0
-    assert s["pruned_cells_free"] == sum(c[1] >= 4 for c in task.layout.free_cells)
+    assert s["pruned_cells_free"] == sum(c[1] >= 3 for c in task.layout.free_cells)
     with pytest.raises(ValueError, match="last"):
         regions.region_summary(run, last=0)
+
+
+def test_pruned_free_cells_counts_the_cells_a_region_edge_cuts(regions):
+    # large-easy: D4RL x > 5.2 and y > 7 reaches rows 5-8 (row 5 spans 4.5-5.5) and columns 7-10
+    # (column 7's centre, y = 7, is outside, half its square inside); medium-easy: x > 4 and
+    # y > 4.5 reaches rows 4+ and columns 5+ (column 4 ends at 4.5, where the region begins)
+    for name, row, col in (("maze2d-large-easy", 5, 7), ("maze2d-medium-easy", 4, 5)):
+        cells = get_task(name).layout.free_cells
+        assert regions.pruned_free_cells(get_task(name)) == sum(i >= row and j >= col for i, j in cells)
 
 
 def test_region_summary_names_a_task_without_a_pruned_region(regions, tmp_path):
