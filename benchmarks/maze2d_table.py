@@ -128,14 +128,11 @@ VARIANTS = {
     "y25k-noterm-gated": {"learner_steps_per_epoch": 25_000,
                           "agent_overrides": {**NO_EARLY_STOP, "travel_only_from_known": True}},
     # ... y25k-noterm with the uncertainty exploration's candidate actions spread over the whole
-    # action box (beta = 1.0 in unit space; the paper's grid ends at 0.5, its maze choice 0.3): on
-    # large-hard A+R (uniform actions from the active starts) learned on seeds 0-1 and covered the
-    # pruned cells evenly, while A+U and A+P, whose actions stay near pi(s), spent their steps in a
-    # few of them (RESULTS.md, session 25). Does the uncertainty choice among wide candidates learn?
-    # On large-hard seeds 0-1, yes (final 40.5 and 1.0, best 40.5 and 60.2; A+U 7.7 and 3.0), not
-    # by A+R's even coverage; medium-easy seed 0 less than beta 0.3 (85.2 against 105.6). Session
-    # 26: seeds 2-3 (3 held out) 20.0 and 35.2 against beta 0.3's 11.3 and 106.9; large-easy and
-    # medium-easy seeds 0-1 below beta 0.3 (the wide actions reach the goal, stay less). Not a fix.
+    # action box (beta = 1.0 in unit space; the paper's grid ends at 0.5, its maze choice 0.3):
+    # on large-hard A+R (uniform actions from the active starts) learned where A+U did not. Does
+    # the uncertainty choice among wide candidates learn? Not a fix: large-hard 24.2 +- 15.3 over
+    # seeds 0-3 against beta 0.3's 32.2 +- 43.2, and below it on both easy tasks (RESULTS.md,
+    # sessions 25-26).
     "y25k-noterm-beta1": {"learner_steps_per_epoch": 25_000,
                           "agent_overrides": {**NO_EARLY_STOP, "noise_scale": 1.0}},
 }
