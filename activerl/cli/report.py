@@ -22,6 +22,9 @@ class ReportArgs:
     # glob patterns over task names (e.g. '*-medium-30'): each adds IQM tables over the tasks it
     # matches, beside the one over all tasks (which holds only the methods run on every task)
     iqm_tasks: tuple[str, ...] = ()
+    # glob patterns over the tables' method labels (e.g. 'finetune+y25k' 'active+y25k-noterm'): the
+    # learning-curve and bar figures draw only the rows they match; default: every row
+    curve_labels: tuple[str, ...] = ()
 
 
 def main(argv: list[str]) -> int:
@@ -30,7 +33,7 @@ def main(argv: list[str]) -> int:
 
     try:
         path = build_report(Path(args.runs_dir), Path(args.out) if args.out else None, args.evolution_epochs,
-                            args.evolution_variants, args.iqm_tasks)
+                            args.evolution_variants, args.iqm_tasks, args.curve_labels)
     except (FileNotFoundError, ValueError) as e:
         print(f"activerl report: {e}", file=sys.stderr)
         return 2

@@ -25,15 +25,24 @@ SCALES = (("score_mean", "ours", "normalised score (our reference returns)"),
 
 
 def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4, 8, 16),
-                 evolution_variants: tuple[str, ...] | None = None, iqm_tasks: tuple[str, ...] = ()) -> Path:
+                 evolution_variants: tuple[str, ...] | None = None, iqm_tasks: tuple[str, ...] = (),
+                 curve_labels: tuple[str, ...] = ()) -> Path:
     """`iqm_tasks`: glob patterns over task names (e.g. "*-medium-30"); each adds IQM tables over
-    the tasks it matches, so a subset that is complete can be summarised before the rest is."""
+    the tasks it matches, so a subset that is complete can be summarised before the rest is.
+    `curve_labels`: glob patterns over the tables' method labels (e.g. "active+y25k-noterm"); when
+    given, the learning-curve and bar figures draw only the rows they match (a directory of many
+    variants otherwise draws dozens of lines a panel); the tables keep every row."""
     runs = find_runs(runs_dir)
     grouped = group_runs(runs)
     unmatched = [p for p in iqm_tasks if not any(fnmatch.fnmatchcase(t, p) for t in grouped)]
     if unmatched:
         raise ValueError(f"iqm_tasks {unmatched} match no task under {runs_dir} "
                          f"(tasks: {', '.join(sorted(grouped))})")
+    labels = sorted({lb for by in grouped.values() for lb in by})
+    unmatched = [p for p in curve_labels if not any(fnmatch.fnmatchcase(lb, p) for lb in labels)]
+    if unmatched:
+        raise ValueError(f"curve_labels {unmatched} match no method label under {runs_dir} "
+                         f"(labels: {', '.join(labels)})")
     out = out or runs_dir / "report"
     out.mkdir(parents=True, exist_ok=True)
     md = [f"# activerl report: {runs_dir}", "",
@@ -80,9 +89,15 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
                 md += [f"### IQM over the tasks matching `{pattern}` ({scale} scale: "
                        f"{', '.join(sorted(subset))})", "", iqm_table(subset, key, "final"), "",
                        iqm_table(subset, key, "last-2"), ""]
-        curves = {t: {lb: curve_from_runs(rs, key) for lb, rs in by.items()} for t, by in have.items()}
+        curves = {t: {lb: curve_from_runs(rs, key) for lb, rs in by.items() if _drawn(lb, curve_labels)}
+                  for t, by in have.items()}
+        curves = {t: c for t, c in curves.items() if c}
+        if not curves:
+            continue
         learning_curves_figure(curves, out / f"learning-curves-{scale}.png", ylabel)
         bar_figure(curves, out / f"final-scores-{scale}.png", ylabel)
+        if curve_labels:
+            md += [f"Figures: the rows matching {', '.join(f'`{p}`' for p in curve_labels)}.", ""]
         md += [f"![learning curves]({f'learning-curves-{scale}.png'})", "",
                f"![final scores]({f'final-scores-{scale}.png'})", ""]
     epochs = {task: epoch_table(by_label) for task, by_label in sorted(grouped.items())}
@@ -95,6 +110,10 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
     path = out / "report.md"
     atomic_write_text(path, "\n".join(md) + "\n")
     return path
+
+
+def _drawn(label: str, patterns: tuple[str, ...]) -> bool:
+    return not patterns or any(fnmatch.fnmatchcase(label, p) for p in patterns)
 
 
 def machines_line(runs) -> str:

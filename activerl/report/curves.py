@@ -34,7 +34,8 @@ def learning_curves_figure(curves_by_task: dict[str, dict[str, Curve]], path, yl
         ax.set_xlabel("online environment steps")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        # below the panel, so that many rows do not cover the curves
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, frameon=False)
     save_figure(fig, path)
 
 

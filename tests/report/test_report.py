@@ -276,3 +276,21 @@ def test_ablation_grids_rebuild_the_papers_tables_per_variant(tmp_path):
     assert ablation_tables("maze2d-medium-easy", grouped["maze2d-medium-easy"]) == []
     report = build_report(tmp_path).read_text()
     assert f"### maze2d-large-easy: ablation, {starts}" in report
+
+
+def test_curve_labels_pick_the_figures_rows_and_leave_the_tables_whole(tmp_path, monkeypatch):
+    import activerl.report.build as build
+
+    for method in ("finetune", "active", "rnd"):
+        write_run(tmp_path, "maze2d-large-hard", method, 0, [0, 10, 20])
+    write_run(tmp_path, "maze2d-large-hard", "offline", 0, [1.0])
+    drawn = []
+    monkeypatch.setattr(build, "learning_curves_figure", lambda curves, path, ylabel: drawn.append(curves))
+    text = build.build_report(tmp_path, curve_labels=("fine*", "active")).read_text()
+    assert [sorted(c["maze2d-large-hard"]) for c in drawn] == [["active", "finetune"]] * 2  # both scales
+    assert "| rnd |" in text and "Figures: the rows matching `fine*`, `active`." in text
+    drawn.clear()
+    build.build_report(tmp_path)  # no patterns: every row, the offline line included
+    assert sorted(drawn[0]["maze2d-large-hard"]) == ["active", "finetune", "offline", "rnd"]
+    with pytest.raises(ValueError, match=r"'restricted'.*labels: active, finetune, offline, rnd"):
+        build.build_report(tmp_path, curve_labels=("restricted",))
