@@ -34,15 +34,9 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
     variants otherwise draws dozens of lines a panel); the tables keep every row."""
     runs = find_runs(runs_dir)
     grouped = group_runs(runs)
-    unmatched = [p for p in iqm_tasks if not any(fnmatch.fnmatchcase(t, p) for t in grouped)]
-    if unmatched:
-        raise ValueError(f"iqm_tasks {unmatched} match no task under {runs_dir} "
-                         f"(tasks: {', '.join(sorted(grouped))})")
-    labels = sorted({lb for by in grouped.values() for lb in by})
-    unmatched = [p for p in curve_labels if not any(fnmatch.fnmatchcase(lb, p) for lb in labels)]
-    if unmatched:
-        raise ValueError(f"curve_labels {unmatched} match no method label under {runs_dir} "
-                         f"(labels: {', '.join(labels)})")
+    _require_matches("iqm_tasks", iqm_tasks, set(grouped), "task", runs_dir)
+    _require_matches("curve_labels", curve_labels, {lb for by in grouped.values() for lb in by},
+                     "method label", runs_dir)
     out = out or runs_dir / "report"
     out.mkdir(parents=True, exist_ok=True)
     md = [f"# activerl report: {runs_dir}", "",
@@ -110,6 +104,14 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
     path = out / "report.md"
     atomic_write_text(path, "\n".join(md) + "\n")
     return path
+
+
+def _require_matches(field: str, patterns: tuple[str, ...], names: set[str], what: str, runs_dir) -> None:
+    """A glob pattern that matches none of `names` is an error naming it and the names there are."""
+    unmatched = [p for p in patterns if not any(fnmatch.fnmatchcase(n, p) for n in names)]
+    if unmatched:
+        raise ValueError(f"{field} {unmatched} match no {what} under {runs_dir} "
+                         f"({what}s: {', '.join(sorted(names))})")
 
 
 def _drawn(label: str, patterns: tuple[str, ...]) -> bool:
