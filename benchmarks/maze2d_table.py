@@ -77,9 +77,9 @@ VARIANTS = {
     # ... y25k-noterm with LayerNorm in the critics (as the locomotion table's `ln`): on
     # maze2d-large-hard, whose pruned data holds no reward, the plain offline critic values the
     # data at ~2 where the true value is 0 (large-easy's: 0.05; RESULTS.md), a spurious landscape
-    # the few rewards collected must overcome. Its offline phase is its own. On large-hard seed 0
-    # the active method collected 2,960 reward (plain critics: 604) and ended at 10.4 (last eight
-    # 9.8; plain 7.7, 3.3), its finetune twin at -3.0 from 55 reward (RESULTS.md, session 34).
+    # the few rewards collected must overcome. Its offline phase is its own. On large-hard the
+    # active method collected 2,960 and 1,878 reward on seeds 0-1 (plain critics: 604, 145) and
+    # ended at 10.4 and 1.7 (plain 7.7, 3.0); finetune seed 0 at -3.0 from 55 (RESULTS.md, session 34).
     "y25k-noterm-ln": {"learner_steps_per_epoch": 25_000, "agent_overrides": NO_EARLY_STOP,
                        "learner_overrides": {"critic_layer_norm": True}},
     # ... and active stopping as the paper does until a trajectory first earns reward, then
