@@ -77,10 +77,9 @@ VARIANTS = {
     # ... y25k-noterm with LayerNorm in the critics (as the locomotion table's `ln`): on
     # maze2d-large-hard, whose pruned data holds no reward, the plain offline critic values the
     # data at ~2 where the true value is 0 (large-easy's: 0.05; RESULTS.md), a spurious landscape
-    # the few rewards collected must overcome. Its offline phase is its own. On large-hard seeds
-    # 0-2 the active method collected 2,960, 1,878, 3,336 reward (plain critics: 604, 145, 2,158)
-    # and ended at 15.6 +- 14.0 (plain 7.3 +- 3.4); finetune with these critics collected 55, 140,
-    # 421 and ended at -3.0 +- 0.2 (plain 12.9 +- 13.3; RESULTS.md, session 35).
+    # the few rewards collected must overcome. Its offline phase is its own. On large-hard (seeds
+    # 0-4) active beat its finetune twin at every seed, but these critics stop the twin learning,
+    # and against plain finetune active is level within the spread (figures: RESULTS.md, session 36).
     "y25k-noterm-ln": {"learner_steps_per_epoch": 25_000, "agent_overrides": NO_EARLY_STOP,
                        "learner_overrides": {"critic_layer_norm": True}},
     # ... and active stopping as the paper does until a trajectory first earns reward, then
