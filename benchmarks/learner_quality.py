@@ -6,7 +6,8 @@
 Each (algo, task, seed) is its own resumable run under `--out` (default
 `runs/learner_quality/<task>/<algo>/seed<k>/`): a checkpoint after every `--chunk` updates
 (learner state + progress; resuming continues with the same keys, so a resumed run equals an
-uninterrupted one), and `result-<steps>.json` once `--steps` updates are done; finished runs are
+uninterrupted one), each chunk's mean training metrics in `chunks.json` (TD3+BC's `critic/q`: the
+mean Q on its batches), and `result-<steps>.json` once `--steps` updates are done; finished runs are
 skipped, and a later call with a larger `--steps` continues the same run (keep `--chunk`). Evaluation: the
 deterministic policy, `--episodes` episodes from rho (`activerl.experiment.evaluation.evaluate`,
 D4RL's protocol), scored on both our reference returns and D4RL's. The table printed at the
@@ -79,13 +80,18 @@ def run_one(algo: str, task_name: str, seed: int, args: argparse.Namespace) -> d
     defn = get_learner(algo)
     keys = jax.random.split(jax.random.PRNGKey(seed), 2)
     progress_path, ckpt = run_dir / "progress.json", run_dir / "learner.ckpt"
+    # every chunk's mean training metrics (e.g. TD3+BC's critic/q), kept beside the checkpoint
+    chunks_path = run_dir / "chunks.json"
     if progress_path.is_file():
         done, seconds = read_json(progress_path)["steps"], read_json(progress_path)["train_seconds"]
         if done > steps:
             raise SystemExit(f"{progress_path} is at {done} updates, past --steps {steps}")
         state = defn.load(ckpt)
+        # a chunk recorded past the last checkpoint is trained (and recorded) again
+        chunks = [c for c in (read_json(chunks_path) if chunks_path.is_file() else []) if c["steps"] <= done]
     else:
         done, seconds, state = 0, 0.0, defn.init(keys[0], spec, defn.config_cls())
+        chunks = []
     while done < steps:
         n = min(chunk, steps - done)
         start = time.perf_counter()
@@ -94,9 +100,11 @@ def run_one(algo: str, task_name: str, seed: int, args: argparse.Namespace) -> d
         jax.block_until_ready(state)
         seconds += time.perf_counter() - start
         done += n
-        defn.save(state, ckpt)
-        atomic_write_json(progress_path, {"steps": done, "train_seconds": seconds})
         summary = mean_metrics(metrics)
+        chunks.append({"steps": done, "train_seconds": seconds, **summary})
+        defn.save(state, ckpt)
+        atomic_write_json(chunks_path, chunks)
+        atomic_write_json(progress_path, {"steps": done, "train_seconds": seconds})
         print(f"{task_name} {algo} seed{seed}: {done}/{steps} updates, {seconds:.0f}s, "
               + ", ".join(f"{k} {v:.3g}" for k, v in sorted(summary.items())), flush=True)
     returns = evaluate(task, defn, state, episodes, seed=1000 + seed)

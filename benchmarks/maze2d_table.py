@@ -129,6 +129,13 @@ VARIANTS = {
     # of three (-3.0, 20.7, -2.2), and medium-easy seed 0 less than restricted (RESULTS.md, session 24).
     "y25k-noterm-gated": {"learner_steps_per_epoch": 25_000,
                           "agent_overrides": {**NO_EARLY_STOP, "travel_only_from_known": True}},
+    # ... y25k-noterm with 300k offline TD3+BC updates instead of the cpu protocol's 100k (the paper:
+    # 1M): on large-hard the plain offline critic's value on the reward-free data ranges 0.09-2.4
+    # over seeds at 100k updates and finetune learned only at the two lowest; trained longer
+    # (benchmarks/learner_quality.py, seeds 0-1) that value peaked at 100k-150k updates (0.54, 0.18)
+    # and was lower at 350k (0.20, 0.01; RESULTS.md, session 37). Its offline phase is its own.
+    "y25k-noterm-off300k": {"learner_steps_per_epoch": 25_000, "agent_overrides": NO_EARLY_STOP,
+                            "offline_steps": 300_000},
     # ... y25k-noterm with the uncertainty exploration's candidate actions spread over the whole
     # action box (beta = 1.0 in unit space; the paper's grid ends at 0.5, its maze choice 0.3):
     # on large-hard A+R (uniform actions from the active starts) learned where A+U did not. Does
