@@ -133,7 +133,8 @@ VARIANTS = {
     # 1M): on large-hard the plain offline critic's value on the reward-free data ranges 0.09-2.4
     # over seeds at 100k updates and finetune learned only at the two lowest; trained longer
     # (benchmarks/learner_quality.py, seeds 0-1) that value peaked at 100k-150k updates (0.54, 0.18)
-    # and was lower at 350k (0.20, 0.01; RESULTS.md, session 37). Its offline phase is its own.
+    # and was lower at 350k (0.20, 0.01). Its offline phase is its own. At seed 0 (level 2.43 at
+    # 100k, 0.92 at 300k) neither method learned with it (RESULTS.md, session 37).
     "y25k-noterm-off300k": {"learner_steps_per_epoch": 25_000, "agent_overrides": NO_EARLY_STOP,
                             "offline_steps": 300_000},
     # ... y25k-noterm with the uncertainty exploration's candidate actions spread over the whole
