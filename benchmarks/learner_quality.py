@@ -83,7 +83,8 @@ def run_one(algo: str, task_name: str, seed: int, args: argparse.Namespace) -> d
     # every chunk's mean training metrics (e.g. TD3+BC's critic/q), kept beside the checkpoint
     chunks_path = run_dir / "chunks.json"
     if progress_path.is_file():
-        done, seconds = read_json(progress_path)["steps"], read_json(progress_path)["train_seconds"]
+        progress = read_json(progress_path)
+        done, seconds = progress["steps"], progress["train_seconds"]
         if done > steps:
             raise SystemExit(f"{progress_path} is at {done} updates, past --steps {steps}")
         state = defn.load(ckpt)

@@ -76,7 +76,8 @@ VARIANTS = {
     "y25k-online0.5": {"learner_steps_per_epoch": 25_000, "learner_online_fraction": 0.5},
     # ... y25k-noterm with LayerNorm in the critics (as the locomotion table's `ln`): on
     # maze2d-large-hard, whose pruned data holds no reward, the plain offline critic values the
-    # data at ~2 where the true value is 0 (large-easy's: 0.05; RESULTS.md), a spurious landscape
+    # data at ~2 at seed 0 (0.09-2.4 over seeds 0-5) where the true value is 0 (large-easy's: 0.05;
+    # RESULTS.md, sessions 16 and 37), a spurious landscape
     # the few rewards collected must overcome. Its offline phase is its own. On large-hard (seeds
     # 0-4) active beat its finetune twin at every seed, but these critics stop the twin learning,
     # and against plain finetune active is level within the spread (figures: RESULTS.md, session 36).
