@@ -319,7 +319,8 @@ def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = 
         run.write_metrics([{"epoch": 0, "env_steps": 0, **{k: v for k, v in offline_eval.items()
                                                           if not k.startswith("wall_")}}])
         _save_uncertainty_grid(run, 0, task, model, model_state)
-    run.record_start(start_epoch, machine_record(), learner_machine)
+    offline_train_s = offline_eval.get("wall_train_s") if method.offline_data else None
+    run.record_start(start_epoch, machine_record(), learner_machine, offline_train_s)
     progress.status(epoch=start_epoch, env_steps=env_steps,
                     score=f"{run.read_metrics()[-1]['score_mean']:.1f}")
     if not method.collects:

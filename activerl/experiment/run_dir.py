@@ -114,11 +114,15 @@ class RunDir:
         self.write_metrics([x for x in self.read_metrics() if x["epoch"] <= last_epoch])
 
     # --- machines ---
-    def record_start(self, start_epoch: int, machine: dict, offline_learner_machine: dict | None) -> None:
+    def record_start(self, start_epoch: int, machine: dict, offline_learner_machine: dict | None,
+                     offline_train_s: float | None = None) -> None:
         """Append a line for this start (or resume) from `start_epoch`; `offline_learner_machine` is
-        None where the offline learner was cached before machines were recorded, or there is none."""
+        None where the offline learner was cached before machines were recorded, or there is none.
+        `offline_train_s`, the seconds the (possibly cached) offline learner trained, is kept here
+        because the cache itself is not committed."""
         lines = [*self.read_machines(), {"start_epoch": start_epoch, "machine": machine,
-                                         "offline_learner_machine": offline_learner_machine}]
+                                         "offline_learner_machine": offline_learner_machine,
+                                         "offline_train_s": offline_train_s}]
         _write_jsonl(self.machine_path, lines)
 
     def read_machines(self) -> list[dict]:

@@ -55,6 +55,7 @@ def test_metrics_budget_and_files(straight):
     assert ExperimentConfig.from_dict(json.loads(run.config_path.read_text())) == cfg
     [start] = run.read_machines()  # one start; the offline learner was trained by this process
     assert start["start_epoch"] == 0 and start["machine"]["cpu"] == start["offline_learner_machine"]["cpu"]
+    assert start["offline_train_s"] > 0  # the offline phase's time, though its cache is not committed
     for epoch in (1, 2):
         t = run.load_collected(epoch)
         assert len(t) == cfg.steps_per_epoch
