@@ -37,12 +37,22 @@ def _version(package: str) -> str | None:
         return None
 
 
+def usable_cpus() -> int | None:
+    """The cores this process may run on (its affinity), where the platform says."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count()
+
+
 def machine_record() -> dict:
     """One JSON-ready description of this process's machine and numeric stack."""
     return {
         "time": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "cpu": cpu_model(),
         "cpu_count": os.cpu_count(),
+        # XLA's CPU results depend on how many cores the process may use (taskset): the same seed
+        # and flags give other floats on 1 core than on 2 (RESULTS.md, session 39).
+        "cpus_usable": usable_cpus(),
         "platform": platform.platform(),
         "python": platform.python_version(),
         "xla_flags": os.environ.get("XLA_FLAGS", ""),

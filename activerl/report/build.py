@@ -118,13 +118,19 @@ def _drawn(label: str, patterns: tuple[str, ...]) -> bool:
     return not patterns or any(fnmatch.fnmatchcase(label, p) for p in patterns)
 
 
+def _cpu_label(machine: dict) -> str:
+    n = machine.get("cpus_usable")  # absent in runs made before session 39
+    return machine["cpu"] if n is None else f"{machine['cpu']} ({n} core{'s' if n != 1 else ''})"
+
+
 def machines_line(runs) -> str:
-    """Which CPUs the runs were computed on, from their machine.jsonl (XLA's floats depend on the
-    CPU, so a seed reproduces exactly only on the same kind of machine)."""
+    """Which CPUs the runs were computed on, and with how many usable cores where recorded, from
+    their machine.jsonl (XLA's floats depend on both, so a seed reproduces exactly only on the same
+    kind of machine with the same core count)."""
     counts: collections.Counter = collections.Counter()
     for r in runs:
         starts = RunDir(r.path).read_machines()
-        cpus = sorted({line["machine"]["cpu"] for line in starts})
+        cpus = sorted({_cpu_label(line["machine"]) for line in starts})
         counts[" + ".join(cpus) if cpus else "not recorded (made before machine.jsonl existed)"] += 1
     return "Machines (CPU of each run's starts, from machine.jsonl): " + "; ".join(
         f"{cpu}: {n} run{'s' if n != 1 else ''}" for cpu, n in sorted(counts.items())) + "."

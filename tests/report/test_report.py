@@ -204,17 +204,20 @@ def test_evolution_figures_pick_the_presets_else_the_paired_variants(tmp_path):
 
 
 def test_machines_line_counts_the_cpus_runs_were_made_on(tmp_path):
-    def start(cpu, epoch=0):
-        line = {"start_epoch": epoch, "machine": {"cpu": cpu}, "offline_learner_machine": None}
-        return json.dumps(line) + "\n"
+    def start(cpu, epoch=0, cores=None):
+        machine = {"cpu": cpu} if cores is None else {"cpu": cpu, "cpus_usable": cores}
+        return json.dumps({"start_epoch": epoch, "machine": machine, "offline_learner_machine": None}) + "\n"
 
     write_run(tmp_path, "maze2d-umaze", "finetune", 0, [0, 1])  # made before machine.jsonl existed
     (write_run(tmp_path, "maze2d-umaze", "finetune", 1, [0, 1]) / "machine.jsonl").write_text(start("Xeon"))
     (write_run(tmp_path, "maze2d-umaze", "active", 0, [0, 1]) / "machine.jsonl").write_text(start("Xeon"))
     (write_run(tmp_path, "maze2d-umaze", "active", 1, [0, 1]) / "machine.jsonl").write_text(
         start("Xeon") + start("EPYC", 1))  # resumed on another machine
+    (write_run(tmp_path, "maze2d-umaze", "rnd", 0, [0, 1]) / "machine.jsonl").write_text(
+        start("Xeon", cores=2))
     line = machines_line(find_runs(tmp_path))
     assert "EPYC + Xeon: 1 run;" in line and "Xeon: 2 runs" in line and "not recorded" in line
+    assert "Xeon (2 cores): 1 run" in line  # the core count, where the run recorded it
     assert "Machines" in build_report(tmp_path).read_text()
 
 
