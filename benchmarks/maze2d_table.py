@@ -135,7 +135,9 @@ VARIANTS = {
     # over seeds at 100k updates and finetune learned only at the two lowest; trained longer
     # (benchmarks/learner_quality.py, seeds 0-1) that value peaked at 100k-150k updates (0.54, 0.18)
     # and was lower at 350k (0.20, 0.01). Its offline phase is its own. At seed 0 (level 2.43 at
-    # 100k, 0.92 at 300k) neither method learned with it (RESULTS.md, session 37).
+    # 100k, 0.92 at 300k) neither method learned with it; at seed 3 (0.75, 0.07) finetune learned
+    # late (69.4) and active, which had learned with 100k (106.9), did not (-0.7; RESULTS.md,
+    # sessions 37-41).
     "y25k-noterm-off300k": {"learner_steps_per_epoch": 25_000, "agent_overrides": NO_EARLY_STOP,
                             "offline_steps": 300_000},
     # ... y25k-noterm with the uncertainty exploration's candidate actions spread over the whole
