@@ -15,9 +15,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import tyro  # noqa: E402
 
-from activerl.datasets.maze_generator import generate_maze2d  # noqa: E402
 from activerl.datasets.minari_io import read_minari, write_minari  # noqa: E402
 from activerl.tasks.maze2d import DATASET_SIZES, HORIZONS, Maze2dEnv  # noqa: E402
+from activerl.tasks.maze_generator import generate_maze2d  # noqa: E402
 from activerl.tasks.maze_layouts import LAYOUTS  # noqa: E402
 
 

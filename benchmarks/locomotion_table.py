@@ -30,7 +30,7 @@ are skipped, unfinished ones resume from their last epoch checkpoint), and the o
 shared by every method of a task and seed. `--methods` takes bc, offline, finetune, rnd, active.
 
 The datasets are generated on first use (1M transitions each; random: a few minutes, medium: needs
-the shipped behaviour policy `activerl/datasets/behavior_policies/<env>-medium.json`; tasks whose
+the shipped behaviour policy `activerl/tasks/behavior_policies/<env>-medium.json`; tasks whose
 policy is missing are skipped with a message).
 """
 
@@ -98,7 +98,7 @@ def run_variant(variant: str, learner: str, method: str) -> str:
 
 def missing_behavior_policy(task: str) -> str | None:
     """The shipped policy a medium task needs, if it is missing."""
-    from activerl.datasets.behavior_policy import shipped_policy_path
+    from activerl.tasks.behavior_policy import shipped_policy_path
 
     env, level = task.split("-")[:2]
     path = shipped_policy_path(f"{env}-medium")

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from activerl.datasets.maze_expert import plan_cells
 from activerl.experiment.run_dir import RunDir
 from activerl.files import atomic_write_json, read_json
+from activerl.tasks.maze_expert import plan_cells
 from activerl.tasks.registry import get_task
 
 # Start distance bins (maze cells to the goal cell): at the goal, near it, far from it.

@@ -21,9 +21,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 import tyro  # noqa: E402
 
-from activerl.datasets.maze_expert import MazeExpert  # noqa: E402
 from activerl.files import atomic_write_json  # noqa: E402
 from activerl.tasks.maze2d import HORIZONS, Maze2dEnv  # noqa: E402
+from activerl.tasks.maze_expert import MazeExpert  # noqa: E402
 
 OUT = Path(__file__).resolve().parents[1] / "activerl" / "tasks" / "reference_returns.json"
 

@@ -4,8 +4,8 @@
     activerl behavior export hopper                  # evaluate it, ship it in the package
 
 `train` writes `<out>/config.json`, `<out>/log.jsonl` and checkpoints (see
-`activerl.datasets.behavior_training`); run it again with `--resume` after a kill. `export`
-writes `activerl/datasets/behavior_policies/<env>-medium.{json,msgpack}`, the small files the
+`activerl.behavior.training`); run it again with `--resume` after a kill. `export`
+writes `activerl/tasks/behavior_policies/<env>-medium.{json,msgpack}`, the small files the
 `*-medium` datasets are generated from, with the command, seed and evaluation that made them.
 """
 
@@ -58,7 +58,7 @@ def _run_dir(env: str, seed: int, out: Path | None) -> Path:
 
 
 def _train(cmd: Train) -> int:
-    from activerl.datasets.behavior_training import BehaviorTrainer, BehaviorTrainingConfig
+    from activerl.behavior.training import BehaviorTrainer, BehaviorTrainingConfig
 
     overrides = {"seed": cmd.seed, "max_steps": cmd.max_steps, "eval_every": cmd.eval_every,
                  "warmup_steps": cmd.warmup_steps}
@@ -77,10 +77,10 @@ def _train(cmd: Train) -> int:
 def _export(cmd: Export) -> int:
     import numpy as np
 
-    from activerl.datasets.behavior_policy import BehaviorPolicy, shipped_policy_path
-    from activerl.datasets.behavior_training import BehaviorTrainingConfig, evaluate_policy
+    from activerl.behavior.training import BehaviorTrainingConfig, evaluate_policy
     from activerl.files import read_json, read_jsonl
     from activerl.learners import checkpoint
+    from activerl.tasks.behavior_policy import BehaviorPolicy, shipped_policy_path
 
     out = _run_dir(cmd.env, cmd.seed, cmd.out)
     cfg = BehaviorTrainingConfig.from_dict(read_json(out / "config.json"))

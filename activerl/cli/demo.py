@@ -41,8 +41,8 @@ def main(argv: list[str]) -> int:
     from activerl.cli.run import score_scale_name, summary_table
     from activerl.experiment.config import make_config
     from activerl.experiment.loop import run_experiment
-    from activerl.experiment.progress import progress_for
     from activerl.experiment.run_dir import RunDir, run_path_for
+    from activerl.progress import progress_for
     from activerl.report.trajectories import collected_trajectories_figure
     from activerl.tasks import get_task
 

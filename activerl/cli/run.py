@@ -140,7 +140,7 @@ def main(argv: list[str]) -> int:
     from rich.console import Console
 
     from activerl.experiment.loop import run_experiment
-    from activerl.experiment.progress import progress_for
+    from activerl.progress import progress_for
 
     rows = []
     for cfg in configs:

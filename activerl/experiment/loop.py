@@ -44,13 +44,13 @@ from activerl.datasets.transitions import DataSpec, Transitions
 from activerl.experiment.config import ExperimentConfig
 from activerl.experiment.evaluation import Episodes, evaluate_episodes
 from activerl.experiment.methods import get_method
-from activerl.experiment.progress import NullProgress
 from activerl.experiment.run_dir import OFFLINE_MACHINE_FILE, RunDir, offline_path, run_path_for
 from activerl.files import atomic_write_json, read_json
 from activerl.learners.protocol import get_learner
 from activerl.learners.td3bc import TD3BCConfig
 from activerl.learners.training import mean_metrics
 from activerl.machine import machine_record
+from activerl.progress import NullProgress
 from activerl.tasks import get_task
 from activerl.uncertainty.protocol import get_uncertainty_model
 

@@ -17,8 +17,8 @@ from pathlib import Path
 
 from activerl.experiment.config import ExperimentConfig
 from activerl.experiment.loop import run_experiment
-from activerl.experiment.progress import progress_for
 from activerl.experiment.run_dir import RunDir, run_path_for
+from activerl.progress import progress_for
 
 
 def is_complete(runs_dir: str | Path, cfg: ExperimentConfig) -> bool:

@@ -15,7 +15,7 @@ temperature step on the actor's entropy, then the soft target update (the order 
 CleanRL; rlkit computes all three losses from the same state, a negligible difference).
 
 Here SAC is used online, to train the behaviour policies of the locomotion datasets
-(`activerl.datasets.behavior_training`), so observations are not standardised by default
+(`activerl.behavior.training`), so observations are not standardised by default
 (`normalize_obs=False`, as the SAC paper); it also satisfies the offline learner protocol.
 Fine-tuning uses the same update, so `begin_finetune` changes nothing.
 """

@@ -1,7 +1,9 @@
 """Tasks: named environments with their offline data, rho-hat and reference returns.
 
-`get_task`, `task_names` and `normalized_score` are imported lazily: the dataset generators
-import `activerl.tasks.maze_layouts`, and an eager registry import here would be circular.
+Each family keeps its own dataset generator and expert here (`maze_generator`, `maze_expert`,
+`locomotion_generator`, `behavior_policy`). `get_task`, `task_names` and `normalized_score` are
+imported lazily, so that a light module (`activerl.tasks.maze_layouts`, which the report's plots
+use) does not load every family's simulator.
 """
 
 __all__ = ["get_task", "normalized_score", "task_names"]

@@ -12,7 +12,7 @@ Datasets (Minari, under `activerl.datasets.cache.minari_root()`), after the maze
 - `activerl/<env>-<level>-30[-n<N>-s<S>]-v0`: the subsample, derived from the full one with
   `subsample_episodes(full, 0.3, seed=S)`.
 random: uniform random actions. medium: the shipped SAC behaviour policy
-`activerl/datasets/behavior_policies/<env>-medium.json` with sampled actions (the stochastic
+`activerl/tasks/behavior_policies/<env>-medium.json` with sampled actions (the stochastic
 SAC policy, as it acts online); its weights' SHA-256 is part of the dataset's metadata, so a
 retrained policy is never mixed up with data from the old one.
 
@@ -29,12 +29,12 @@ import numpy as np
 
 from activerl.datasets import minari_io
 from activerl.datasets.cache import minari_root
-from activerl.datasets.locomotion_generator import GENERATOR_VERSION, generate_locomotion
 from activerl.datasets.transforms import subsample_episodes
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.base import ReferenceReturns, Task
 from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
 from activerl.tasks.locomotion_env import ENVS, HORIZON, LocomotionEnv, locomotion_spec
+from activerl.tasks.locomotion_generator import GENERATOR_VERSION, generate_locomotion
 
 LEVELS = ("random", "medium")
 DATASET_SIZE = 1_000_000  # D4RL's random and medium datasets
@@ -96,11 +96,13 @@ class LocomotionTask(Task):
         return f"activerl/{self.env}-{self.level}-30{self._suffix()}-v0"
 
     def _behavior_policy(self):
-        from activerl.datasets.behavior_policy import load_shipped
+        from activerl.tasks.behavior_policy import load_shipped
 
         return load_shipped(f"{self.env}-medium")
 
     def _generator_metadata(self) -> dict:
+        # "generator" names the generator as stored datasets record it (checked on load), from
+        # when it lived in activerl.datasets: a new name would reject every dataset already made.
         meta = {"generator": "activerl.datasets.locomotion_generator.generate_locomotion",
                 "generator_version": GENERATOR_VERSION, "env": self.env, "gym_id": self.env_spec.gym_id,
                 "level": self.level, "horizon": self.horizon, "num_samples": self.num_samples,
@@ -124,7 +126,7 @@ class LocomotionTask(Task):
         env.close()
 
     def _generate(self, progress: bool) -> Transitions:
-        from activerl.experiment.progress import progress_for
+        from activerl.progress import progress_for
 
         policy = None
         if self.level == "medium":

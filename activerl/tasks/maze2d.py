@@ -26,11 +26,11 @@ import numpy as np
 
 from activerl.datasets import minari_io
 from activerl.datasets.cache import minari_root
-from activerl.datasets.maze_generator import GOAL_RADIUS, d4rl_reset_state, generate_maze2d
 from activerl.datasets.transforms import prune_region
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.base import ReferenceReturns, ResettableEnv, Task
 from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
+from activerl.tasks.maze_generator import GOAL_RADIUS, d4rl_reset_state, generate_maze2d
 from activerl.tasks.maze_layouts import LAYOUTS, PRUNE_REGIONS, MazeLayout, PruneRegion
 from activerl.tasks.point_mass import SIM_DIM, PointMassSim, ball_in_wall, wall_distance
 
@@ -184,6 +184,8 @@ class Maze2dTask(Task):
         return f"activerl/maze2d-{self.maze}-{self.region.name}{self._suffix()}-v0"
 
     def _generator_metadata(self) -> dict:
+        # "generator" names the generator as stored datasets record it (checked on load), from
+        # when it lived in activerl.datasets: a new name would reject every dataset already made.
         return {"generator": "activerl.datasets.maze_generator.generate_maze2d",
                 "generator_version": GENERATOR_VERSION, "maze": self.maze, "horizon": self.horizon,
                 "num_samples": self.num_samples, "seed": self.seed}

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from activerl.experiment import loop
-from activerl.experiment.progress import NullProgress
 from activerl.experiment.run_dir import RunDir, run_path_for
+from activerl.progress import NullProgress
 from tests.experiment.test_loop import tiny_config
 
 

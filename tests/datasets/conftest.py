@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import pytest
 
-from activerl.datasets.maze_generator import generate_maze2d
+from activerl.tasks.maze_generator import generate_maze2d
 from activerl.tasks.maze_layouts import LAYOUTS
 
 

@@ -7,8 +7,8 @@ from collections import deque
 import numpy as np
 import pytest
 
-from activerl.datasets.maze_expert import MazeExpert, plan_cells
 from activerl.tasks.maze2d import HORIZONS, Maze2dEnv
+from activerl.tasks.maze_expert import MazeExpert, plan_cells
 from activerl.tasks.maze_layouts import LAYOUTS
 
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from activerl.datasets.maze_generator import generate_maze2d
 from activerl.datasets.minari_io import transitions_digest
 from activerl.tasks.maze2d import Maze2dEnv
+from activerl.tasks.maze_generator import generate_maze2d
 from activerl.tasks.maze_layouts import LAYOUTS
 from activerl.tasks.point_mass import ball_in_wall
 

@@ -8,8 +8,8 @@ import pytest
 
 from activerl.experiment.config import ExperimentConfig, make_config
 from activerl.experiment.loop import run_experiment
-from activerl.experiment.progress import NullProgress
 from activerl.experiment.run_dir import RunDir, run_path, run_path_for
+from activerl.progress import NullProgress
 
 TINY = dict(epochs=2, steps_per_epoch=150, offline_steps=60, learner_steps_per_epoch=40, model_fit_steps=40,
             model_refit_steps=20, eval_episodes=2, num_samples=4000, train_chunk=20)

@@ -10,9 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from activerl.datasets.behavior_policy import BehaviorPolicy, shipped_policy_path
-from activerl.datasets.behavior_training import online_spec
+from activerl.behavior.training import online_spec
 from activerl.learners import sac
+from activerl.tasks.behavior_policy import BehaviorPolicy, shipped_policy_path
 from activerl.tasks.locomotion_env import LocomotionEnv
 
 SHIPPED = sorted(p.stem for p in shipped_policy_path("x").parent.glob("*-medium.json"))

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 
-from activerl.datasets.behavior_training import BehaviorTrainer, BehaviorTrainingConfig
+from activerl.behavior.training import BehaviorTrainer, BehaviorTrainingConfig
 from activerl.learners import sac
 
 from ..learners.contract import leaves_equal
@@ -53,7 +53,7 @@ def test_stops_at_target_and_saves_that_state(tmp_path):
 
 def test_export_writes_the_policy_with_its_provenance(tmp_path):
     from activerl.cli import behavior
-    from activerl.datasets.behavior_policy import BehaviorPolicy
+    from activerl.tasks.behavior_policy import BehaviorPolicy
 
     run = tmp_path / "run"
     BehaviorTrainer(_cfg(target_return=1e9), run, print_fn=lambda s: None).run(stop_at_step=200)

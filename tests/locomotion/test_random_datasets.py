@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from activerl.datasets import minari_io
-from activerl.datasets.locomotion_generator import generate_locomotion
 from activerl.tasks.locomotion import episode_returns
 from activerl.tasks.locomotion_env import ENVS
+from activerl.tasks.locomotion_generator import generate_locomotion
 
 from .conftest import SIZES
 

@@ -8,10 +8,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from activerl.datasets.maze_generator import generate_maze2d
 from activerl.datasets.replay_buffer import ReplayBuffer
 from activerl.datasets.transforms import prune_region
 from activerl.datasets.transitions import DataSpec
+from activerl.tasks.maze_generator import generate_maze2d
 from activerl.tasks.maze_layouts import LAYOUTS, PRUNE_REGIONS
 from activerl.uncertainty import get_uncertainty_model
 

@@ -40,7 +40,7 @@ def generate_locomotion(env_name: str, policy: Policy | None, num_samples: int, 
                         progress=None) -> Transitions:
     """`num_samples` transitions of `policy` (None: uniform random actions) on `env_name`.
 
-    progress: an `activerl.experiment.progress` reporter (`phase`, `advance`), or None."""
+    progress: an `activerl.progress` reporter (`phase`, `advance`), or None."""
     if num_samples <= 0:
         raise ValueError(f"Expect `num_samples` to be positive, actually: {num_samples}")
     if n_envs <= 0:

@@ -26,8 +26,8 @@ import math
 
 import numpy as np
 
-from activerl.datasets.maze_expert import MazeExpert
 from activerl.datasets.transitions import Transitions
+from activerl.tasks.maze_expert import MazeExpert
 from activerl.tasks.maze_layouts import MazeLayout
 from activerl.tasks.point_mass import PointMassSim
 

@@ -1,6 +1,6 @@
 """A trained behaviour policy as a small file, run in NumPy: the medium datasets' data source.
 
-A shipped policy is two files in `activerl/datasets/behavior_policies/`:
+A shipped policy is two files in `activerl/tasks/behavior_policies/`:
 
 | file              | holds                                                                   |
 |-------------------|-------------------------------------------------------------------------|
@@ -30,7 +30,7 @@ from activerl.datasets.transitions import DataSpec
 from activerl.files import atomic_write_bytes, atomic_write_json, read_json
 
 FORMAT_VERSION = 1
-SHIPPED_PACKAGE = "activerl.datasets.behavior_policies"
+SHIPPED_PACKAGE = "activerl.tasks.behavior_policies"
 
 
 @dataclasses.dataclass(frozen=True)

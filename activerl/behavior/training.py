@@ -36,12 +36,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from activerl.datasets.behavior_policy import BehaviorPolicy
 from activerl.datasets.replay_buffer import BufferArrays, ReplayBuffer
 from activerl.datasets.transitions import DataSpec, Transitions
 from activerl.files import atomic_write_json, atomic_write_text, read_json
 from activerl.learners import checkpoint, sac
 from activerl.machine import machine_record
+from activerl.tasks.behavior_policy import BehaviorPolicy
 from activerl.tasks.locomotion_env import HORIZON, LocomotionEnv, locomotion_spec
 
 # D4RL's medium levels (mean episode return of its medium policies), the default targets.
