@@ -64,9 +64,9 @@ def known_shares(task_name: str, model_path: Path, buffer_path: Path | None, fig
     """Threshold and the share of rho-hat's states below it, in and out of the pruned region."""
     # imported here: the collected-only reading needs no JAX
     from activerl.datasets.replay_buffer import ReplayBuffer  # noqa: PLC0415
-    from activerl.report.uncertainty_map import score_states  # noqa: PLC0415
     from activerl.tasks.registry import get_task  # noqa: PLC0415
     from activerl.uncertainty import get_uncertainty_model  # noqa: PLC0415
+    from activerl.uncertainty.grid import score_states  # noqa: PLC0415
 
     task = get_task(task_name)
     if getattr(task, "region", None) is None:

@@ -239,7 +239,7 @@ def _save_uncertainty_grid(run: RunDir, epoch: int, task, model, model_state) ->
     """For maze tasks, the state-uncertainty grid the next epoch's agent will use (figures)."""
     if not hasattr(task, "layout"):
         return
-    from activerl.report.uncertainty_map import uncertainty_grid
+    from activerl.uncertainty.grid import uncertainty_grid
 
     _, _, u = uncertainty_grid(task.layout, model, model_state, resolution=GRID_RESOLUTION)
     run.save_uncertainty_grid(epoch, u, GRID_RESOLUTION)

@@ -22,15 +22,9 @@ from activerl.files import atomic_write_with  # noqa: E402
 from activerl.tasks.maze_layouts import MazeLayout, PruneRegion  # noqa: E402
 
 
-def maze_extent(layout: MazeLayout) -> tuple[float, float, float, float]:
-    """(xmin, xmax, ymin, ymax) of the whole map, outer walls included."""
-    nrows, ncols = layout.shape
-    return -ncols / 2, ncols / 2, -nrows / 2, nrows / 2
-
-
 def draw_maze(ax: Axes, layout: MazeLayout, wall_color: str = "0.25", floor_color: str = "white") -> None:
     """Walls as filled unit cells; sets the axis limits to the map and an equal aspect."""
-    xmin, xmax, ymin, ymax = maze_extent(layout)
+    xmin, xmax, ymin, ymax = layout.extent
     ax.add_patch(Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, facecolor=floor_color,
                            edgecolor="none", zorder=0))
     walls = layout.walls
@@ -47,7 +41,7 @@ def draw_maze(ax: Axes, layout: MazeLayout, wall_color: str = "0.25", floor_colo
 
 def region_mask(layout: MazeLayout, region: PruneRegion, resolution: int = 200) -> tuple[np.ndarray, ...]:
     """A grid over the map: (X, Y, inside) with `inside` True in the region and off the walls."""
-    xmin, xmax, ymin, ymax = maze_extent(layout)
+    xmin, xmax, ymin, ymax = layout.extent
     nrows, ncols = layout.shape
     xs = np.linspace(xmin, xmax, max(ncols, 1) * resolution // max(nrows, ncols) + 1)
     ys = np.linspace(ymin, ymax, max(nrows, 1) * resolution // max(nrows, ncols) + 1)

@@ -18,7 +18,6 @@ from activerl.report.maze_plot import (  # noqa: E402
     draw_maze,
     draw_positions,
     draw_region,
-    maze_extent,
     save_figure,
 )
 
@@ -69,7 +68,7 @@ def collected_trajectories_figure(task, offline_xy: np.ndarray, panels: list[tup
 
 
 def _draw_grid(ax, task, grid: np.ndarray, resolution: int) -> None:
-    xmin, xmax, ymin, ymax = maze_extent(task.layout)
+    xmin, xmax, ymin, ymax = task.layout.extent
     finite = grid[np.isfinite(grid)]
     positive = finite[finite > 0]
     lo = float(np.percentile(positive, 1)) if len(positive) else 1e-6

@@ -1,9 +1,8 @@
 """Uncertainty maps for maze tasks: a model's state uncertainty over the maze at zero velocity,
 with the dataset's positions drawn on it and the pruned region outlined (the paper's figures).
 
-`uncertainty_grid` is the computation (reused by the dataset-evolution figure), `score_states`
-its chunked scoring of any states;
-`uncertainty_map` draws and saves it.
+`uncertainty_map` draws and saves one; the grid itself is computed by
+`activerl.uncertainty.grid.uncertainty_grid` (the experiment loop saves one per epoch with it).
 """
 
 from __future__ import annotations
@@ -16,47 +15,9 @@ import numpy as np
 from matplotlib.colors import LogNorm, Normalize
 
 from activerl.datasets.transitions import Transitions
-from activerl.report.maze_plot import (
-    draw_goal,
-    draw_maze,
-    draw_positions,
-    draw_region,
-    maze_extent,
-    save_figure,
-)
-from activerl.tasks.maze_layouts import MazeLayout
-from activerl.uncertainty.protocol import UncertaintyDef, score_in_chunks
-
-SCORE_CHUNK = 4096  # states per scoring call; every call has this shape, so it compiles once
-
-
-def uncertainty_grid(layout: MazeLayout, model_def: UncertaintyDef, state, resolution: int = 16
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """State uncertainty at the centres of `resolution` x `resolution` pixels per maze cell,
-    at zero velocity. Returns (X, Y, U), each [nrows * resolution, ncols * resolution], in
-    PointMaze coordinates; U is NaN on wall cells. The model must take maze2d observations
-    [x, y, vx, vy]."""
-    if resolution <= 0:
-        raise ValueError(f"Expect `resolution` to be positive, actually: {resolution}")
-    if state.spec.obs_dim != 4:
-        raise ValueError(f"an uncertainty map needs maze2d observations [x, y, vx, vy]; the model takes "
-                         f"obs_dim = {state.spec.obs_dim}")
-    xmin, xmax, ymin, ymax = maze_extent(layout)
-    nrows, ncols = layout.shape
-    xs = xmin + (np.arange(ncols * resolution) + 0.5) / resolution
-    ys = ymin + (np.arange(nrows * resolution) + 0.5) / resolution
-    gx, gy = np.meshgrid(xs, ys)  # [ny, nx]
-    pts = np.stack([gx.ravel(), gy.ravel()], axis=-1)
-    obs = np.concatenate([pts, np.zeros_like(pts)], axis=-1)  # [N, 4]
-    u = score_states(model_def, state, obs).astype(np.float64)
-    u[layout.in_wall(pts)] = np.nan
-    return gx, gy, u.reshape(gx.shape)
-
-
-def score_states(model_def: UncertaintyDef, state, observations: np.ndarray) -> np.ndarray:
-    """State uncertainty of observations [N, obs_dim] -> [N], scored in zero-padded chunks of
-    SCORE_CHUNK states (one compiled shape, whatever N)."""
-    return score_in_chunks(model_def.state_uncertainty, state, observations, SCORE_CHUNK, pad=True)
+from activerl.report.maze_plot import draw_goal, draw_maze, draw_positions, draw_region, save_figure
+from activerl.uncertainty.grid import uncertainty_grid
+from activerl.uncertainty.protocol import UncertaintyDef
 
 
 def uncertainty_map(task, model_def: UncertaintyDef, model_state, path: str | os.PathLike,
@@ -81,7 +42,7 @@ def uncertainty_map(task, model_def: UncertaintyDef, model_state, path: str | os
     nrows, ncols = layout.shape
     fig, ax = plt.subplots(figsize=(0.6 * ncols + 1.6, 0.6 * nrows + 0.6))
     draw_maze(ax, layout)
-    xmin, xmax, ymin, ymax = maze_extent(layout)
+    xmin, xmax, ymin, ymax = layout.extent
     image = ax.imshow(np.ma.masked_invalid(u), origin="lower", extent=(xmin, xmax, ymin, ymax),
                       cmap="magma", norm=norm, interpolation="nearest", zorder=1)
     draw_region(ax, layout, task.region, color="tab:cyan", alpha=0.0)

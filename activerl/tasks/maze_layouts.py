@@ -60,6 +60,12 @@ class MazeLayout:
         return len(self.rows), len(self.rows[0])
 
     @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """(xmin, xmax, ymin, ymax) of the whole map in PointMaze coordinates, outer walls included."""
+        nrows, ncols = self.shape
+        return -ncols / 2, ncols / 2, -nrows / 2, nrows / 2
+
+    @property
     def goal_cell(self) -> tuple[int, int]:
         for i, row in enumerate(self.rows):
             if "G" in row:
