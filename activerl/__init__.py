@@ -7,3 +7,7 @@ Policy Improvement").
 """
 
 __version__ = "0.1.0"
+
+# Registers every task's environment with Gymnasium (`gym.make("activerl/maze2d-large-hard-v0")`),
+# as `import gymnasium_robotics` does for its own; it loads no simulator (activerl/tasks/registry.py).
+import activerl.tasks  # noqa: E402, F401

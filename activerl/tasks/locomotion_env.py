@@ -59,15 +59,20 @@ def _load(entry_point: str):
 
 
 class LocomotionEnv(ResettableEnv):
-    """One of `ENVS` with its time limit counted here, resettable to any simulator state."""
+    """One of `ENVS` with its time limit counted here, resettable to any simulator state.
+
+    minari_dataset_id: the Minari id of the task data that goes with this env, kept as
+    `self.minari_dataset_id` (set by `gym.make("activerl/<task>-v0")`; no effect on the MDP).
+    """
 
     metadata = {"render_modes": []}
 
-    def __init__(self, env: str = "hopper", horizon: int = HORIZON):
+    def __init__(self, env: str = "hopper", horizon: int = HORIZON, minari_dataset_id: str | None = None):
         self.spec_ = locomotion_spec(env)
         self.horizon = int(horizon)
         if self.horizon <= 0:
             raise ValueError(f"Expect `horizon` to be positive, actually: {horizon}")
+        self.minari_dataset_id = minari_dataset_id
         self.inner = _load(self.spec_.entry_point)()
         self.model, self.data = self.inner.model, self.inner.data
         if (self.model.nq, self.model.nv) != (self.spec_.nq, self.spec_.nv):

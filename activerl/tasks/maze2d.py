@@ -46,11 +46,16 @@ REFERENCE_RETURNS_FILE = "reference_returns.json"
 
 
 class Maze2dEnv(ResettableEnv):
-    """A PointMaze maze with D4RL's maze2d protocol. `maze` is "umaze", "medium" or "large"."""
+    """A PointMaze maze with D4RL's maze2d protocol. `maze` is "umaze", "medium" or "large".
+
+    minari_dataset_id: the Minari id of the task data that goes with this env, kept as
+    `self.minari_dataset_id` (set by `gym.make("activerl/<task>-v0")`; no effect on the MDP).
+    """
 
     metadata = {"render_modes": []}
 
-    def __init__(self, maze: str = "medium", horizon: int | None = None):
+    def __init__(self, maze: str = "medium", horizon: int | None = None,
+                 minari_dataset_id: str | None = None):
         if maze not in LAYOUTS:
             raise ValueError(f"unknown maze {maze!r}; known: {', '.join(LAYOUTS)}")
         self.maze = maze
@@ -58,6 +63,7 @@ class Maze2dEnv(ResettableEnv):
         self.horizon = HORIZONS[maze] if horizon is None else int(horizon)
         if self.horizon <= 0:
             raise ValueError(f"Expect `horizon` to be positive, actually: {horizon}")
+        self.minari_dataset_id = minari_dataset_id
         self.sim = PointMassSim(self.layout)
         self.goal_xy = self.layout.cell_to_xy(self.layout.goal_cell)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(4,), dtype=np.float32)

@@ -1,25 +1,72 @@
-"""The named tasks: `get_task("maze2d-large-hard")`.
+"""The named tasks: `get_task("maze2d-large-hard")`, each also a registered Gymnasium env.
 
 Names: `maze2d-{umaze,medium,large}` (full data) and `maze2d-{umaze,medium,large}-{easy,medium,hard}`
 (pruned). The paper's three are maze2d-medium-easy, maze2d-large-easy and maze2d-large-hard.
+Locomotion: `{halfcheetah,hopper,walker2d}-{random,medium}` and their 30% subsamples `...-30`.
+
+Gymnasium and Minari. Importing `activerl` (or `activerl.tasks`) registers every task's
+environment as `activerl/<task>-v0`, and its spec's `kwargs["minari_dataset_id"]` names the
+task's dataset (the Minari id its `dataset_id` gives at the default size and seed):
+
+    import gymnasium as gym, minari
+    import activerl  # registers the envs
+
+    env = gym.make("activerl/maze2d-large-hard-v0")
+    data = minari.load_dataset(env.spec.kwargs["minari_dataset_id"])  # "activerl/maze2d-large-hard-v0"
+
+Before `minari.load_dataset` finds it, the dataset must be made (`activerl data make
+maze2d-large-hard`) and Minari pointed at activerl's store: set `MINARI_DATASETS_PATH` to
+`$ACTIVERL_DATA_DIR/minari` (by default `~/.cache/activerl/minari`; see
+`activerl.datasets.cache.minari_root`). `gym.make` gives the env `task.make_env()` gives: same
+class, arguments, dynamics and rewards; `reset(seed=s)` then equal actions give equal steps. The
+env truncates episodes at the task's horizon itself, so the spec has no `max_episode_steps` and
+`gym.make` adds no TimeLimit wrapper.
+
+This module imports no family's simulator: each factory imports its task class when called, so
+that importing `activerl.tasks` stays light.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
-from activerl.tasks.base import Task
-from activerl.tasks.maze2d import Maze2dTask
+import gymnasium as gym
+
 from activerl.tasks.maze_layouts import LAYOUTS, PRUNE_REGIONS
+
+if TYPE_CHECKING:
+    from activerl.tasks.base import Task
+
+GYM_NAMESPACE = "activerl"
 
 # name -> factory(num_samples, seed) building the task
 _TASKS: dict[str, Callable[[int | None, int], Task]] = {}
 
 
-def register(name: str, factory: Callable[[int | None, int], Task]) -> None:
+def gym_id(name: str) -> str:
+    """The Gymnasium id of task `name`'s environment: `activerl/<name>-v0`."""
+    return f"{GYM_NAMESPACE}/{name}-v0"
+
+
+def default_dataset_id(name: str) -> str:
+    """The Minari id of task `name`'s dataset at its default size and seed (what its
+    `dataset_id` gives; a test holds every family to it): `activerl/<name>-v0`."""
+    return f"{GYM_NAMESPACE}/{name}-v0"
+
+
+def register(name: str, factory: Callable[[int | None, int], Task], entry_point: str,
+             env_kwargs: dict) -> None:
+    """Add task `name` and register its env with Gymnasium as `gym_id(name)`.
+
+    entry_point / env_kwargs: the env class (`module:Class`) and the arguments that build the env
+    `factory(...).make_env()` builds; the spec adds `minari_dataset_id`, which the class accepts.
+    """
     if name in _TASKS:
         raise ValueError(f"task {name!r} is already registered")
     _TASKS[name] = factory
+    gym.register(id=gym_id(name), entry_point=entry_point,
+                 kwargs={**env_kwargs, "minari_dataset_id": default_dataset_id(name)})
 
 
 def task_names() -> list[str]:
@@ -35,22 +82,32 @@ def get_task(name: str, num_samples: int | None = None, seed: int = 0) -> Task:
 
 
 def _maze_factory(maze: str, region: str | None):
-    return lambda num_samples, seed: Maze2dTask(maze, region, num_samples=num_samples, seed=seed)
+    def make(num_samples: int | None, seed: int) -> Task:
+        from activerl.tasks.maze2d import Maze2dTask
+
+        return Maze2dTask(maze, region, num_samples=num_samples, seed=seed)
+
+    return make
 
 
 for _maze in LAYOUTS:
-    register(f"maze2d-{_maze}", _maze_factory(_maze, None))
-    for _region in PRUNE_REGIONS[_maze]:
-        register(f"maze2d-{_maze}-{_region}", _maze_factory(_maze, _region))
+    for _region in (None, *PRUNE_REGIONS[_maze]):
+        _name = f"maze2d-{_maze}" + ("" if _region is None else f"-{_region}")
+        register(_name, _maze_factory(_maze, _region), "activerl.tasks.maze2d:Maze2dEnv", {"maze": _maze})
 
 
 def _locomotion_factory(env: str, level: str, subsample: bool):
-    from activerl.tasks.locomotion import LocomotionTask
+    def make(num_samples: int | None, seed: int) -> Task:
+        from activerl.tasks.locomotion import LocomotionTask
 
-    return lambda num_samples, seed: LocomotionTask(env, level, subsample, num_samples=num_samples, seed=seed)
+        return LocomotionTask(env, level, subsample, num_samples=num_samples, seed=seed)
+
+    return make
 
 
 for _env in ("halfcheetah", "hopper", "walker2d"):
     for _level in ("random", "medium"):
-        register(f"{_env}-{_level}", _locomotion_factory(_env, _level, False))
-        register(f"{_env}-{_level}-30", _locomotion_factory(_env, _level, True))
+        for _subsample in (False, True):
+            _name = f"{_env}-{_level}" + ("-30" if _subsample else "")
+            register(_name, _locomotion_factory(_env, _level, _subsample),
+                     "activerl.tasks.locomotion_env:LocomotionEnv", {"env": _env})
