@@ -3,13 +3,19 @@
 Every family stores its data the same way (maze2d's layout): a dataset id
 `activerl/<name>[-n<N>-s<S>]-v0` (the suffix only for a non-default size or seed), written once
 by `minari_io.write_minari` with a `metadata` dict saying how it was made, and read back only if
-that metadata still matches what the task would generate now; otherwise the error names the
-field and the directory to delete.
+that metadata still matches what the task would generate now.
+
+A stored dataset that cannot be used (made by other settings, or a Minari file or `activerl.json`
+that is corrupt, truncated or changed: `minari_io` checks the sizes and SHA-256s recorded when
+it was written) raises one `minari_io.DataFileError` (a ValueError) naming the file, what is wrong
+and the command that makes it again, `activerl data make <task> --force`.
 
 Minari stores one HDF5 group per episode, so reading a dataset of many short episodes is slow
 (hopper-random: ~45k episodes of ~20 steps, several minutes at ~7 ms per episode here). Next to
 Minari's files, `activerl-flat.npz` keeps the same arrays flat; it is used only when its arrays
-match the SHA-256 that `activerl.json` records for the Minari data, and rebuilt otherwise.
+match the SHA-256 that `activerl.json` records for the Minari data. A flat cache that cannot be
+read or does not match is only a cache: it is rebuilt from the Minari data, with a warning on
+the `activerl.tasks.dataset_store` logger, and never stops a run.
 
 Two processes that need the same missing dataset (two sweeps on tasks of one maze) take turns on
 a lock file under `<root>/.locks`: the first generates and writes it, the second then reads it
@@ -19,6 +25,8 @@ rather than generating it again.
 from __future__ import annotations
 
 import fcntl
+import logging
+import re
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -26,10 +34,13 @@ from pathlib import Path
 import numpy as np
 
 from activerl.datasets import minari_io
+from activerl.datasets.cache import minari_root
+from activerl.datasets.minari_io import DataFileError
 from activerl.datasets.transitions import FIELDS, Transitions
 from activerl.files import atomic_write_with
 
 FLAT_CACHE = "activerl-flat.npz"
+_log = logging.getLogger(__name__)
 
 
 def size_seed_suffix(num_samples: int, default_samples: int, seed: int) -> str:
@@ -37,24 +48,47 @@ def size_seed_suffix(num_samples: int, default_samples: int, seed: int) -> str:
     return "" if num_samples == default_samples and seed == 0 else f"-n{num_samples}-s{seed}"
 
 
+def make_command(task_name: str, dataset_id: str, root: Path) -> str:
+    """The remedy for an unusable dataset: the `activerl data make` command that deletes and makes
+    it again (with the size and seed its id carries, and ACTIVERL_DATA_DIR if `root` is not the
+    default store); a root outside any data directory gets the directory to delete instead."""
+    directory = minari_io.dataset_path(dataset_id, root)
+    command = f"activerl data make {task_name}"
+    suffix = re.search(r"-n(\d+)-s(\d+)-v\d+$", dataset_id)
+    if suffix:
+        command += f" --num-samples {suffix[1]} --seed {suffix[2]}"
+    root = Path(root)
+    if root != minari_root():
+        if root.name != "minari":
+            return f"delete {directory} and generate it again"
+        command = f"ACTIVERL_DATA_DIR={root.parent} {command}"
+    return f"run `{command} --force` to delete {directory} and generate it again"
+
+
 def check_metadata(dataset_id: str, root: Path, expected: dict, task_name: str) -> None:
-    """Fail, naming the field and the directory to delete, if a stored dataset was made otherwise."""
+    """Fail with a DataFileError naming the field and the command that makes the dataset again, if
+    the stored dataset was made otherwise."""
     meta = minari_io.read_sidecar(dataset_id, root)["metadata"]
     path = minari_io.dataset_path(dataset_id, root) / minari_io.SIDECAR
     for key, value in expected.items():
         if meta.get(key) != value:
-            raise ValueError(f"{path}: field `metadata.{key}` is {meta.get(key)!r}, task {task_name} "
-                             f"expects {value!r}; delete {path.parent} to regenerate")
+            raise DataFileError(path, f"field `metadata.{key}` is {meta.get(key)!r}, task {task_name} "
+                                      f"expects {value!r}", make_command(task_name, dataset_id, root))
 
 
 def load_or_generate(dataset_id: str, root: Path, metadata: dict, task_name: str,
                      generate: Callable[[], Transitions],
                      write: Callable[[Transitions, str, dict], None]) -> Transitions:
-    """The stored dataset if its metadata matches; else `generate()`, `write(t, id, metadata)`, t."""
+    """The stored dataset if its metadata matches; else `generate()`, `write(t, id, metadata)`, t.
+
+    A stored dataset that is damaged or made otherwise raises DataFileError (module docstring)."""
     with _dataset_lock(dataset_id, root):
         if minari_io.dataset_exists(dataset_id, root):
-            check_metadata(dataset_id, root, metadata, task_name)
-            return read_dataset(dataset_id, root)
+            try:
+                check_metadata(dataset_id, root, metadata, task_name)
+                return read_dataset(dataset_id, root)
+            except DataFileError as e:
+                raise e.with_remedy(make_command(task_name, dataset_id, root)) from e
         t = generate()
         write(t, dataset_id, metadata)
         _write_flat(t, dataset_id, root)
@@ -75,21 +109,37 @@ def _dataset_lock(dataset_id: str, root: Path) -> Iterator[None]:
 
 
 def read_dataset(dataset_id: str, root: Path) -> Transitions:
-    """The dataset's arrays, from the flat cache when it matches the Minari data's digest."""
+    """The dataset's arrays, from the flat cache when it matches the Minari data's digest.
+
+    The Minari files are checked against `activerl.json` either way (DataFileError naming the
+    file); a flat cache that cannot be read or does not match is rebuilt from them, logged.
+    """
+    sidecar = minari_io.read_sidecar(dataset_id, root)
     flat = minari_io.dataset_path(dataset_id, root) / FLAT_CACHE
-    digest = minari_io.read_sidecar(dataset_id, root)["sha256"]
     if flat.is_file():
-        try:
-            with np.load(flat) as z:
-                arrays = {k: z[k] for k in z.files}
-            t = Transitions(**arrays, source=str(flat))
-            if minari_io.transitions_digest(t) == digest:
-                return t
-        except (OSError, ValueError, TypeError, KeyError):
-            pass  # damaged or stale: rebuilt from the Minari data below
+        t, problem = _read_flat(flat, sidecar["sha256"])
+        if t is not None:
+            minari_io.verify_files(dataset_id, root, sidecar)  # not read, but what Minari users load
+            return t
+        _log.warning("%s %s; rebuilding it from the Minari data", flat, problem)
     t = minari_io.read_minari(dataset_id, root)
     _write_flat(t, dataset_id, root)
     return t
+
+
+def _read_flat(flat: Path, sha256: str) -> tuple[Transitions | None, str]:
+    """(the cache's Transitions, "") if it reads and its arrays match `sha256`, else (None, why not)."""
+    try:
+        with np.load(flat) as z:
+            arrays = {k: z[k] for k in z.files}
+        t = Transitions(**arrays, source=str(flat))
+    # A damaged zip raises from anywhere in zipfile, zlib or numpy's header parser (BadZipFile,
+    # EOFError, ValueError, ...): for a cache, each means the same, rebuild it.
+    except Exception as e:
+        return None, f"cannot be read ({type(e).__name__}: {e})"
+    if minari_io.transitions_digest(t) != sha256:
+        return None, f"does not match the `sha256` in {minari_io.SIDECAR}"
+    return t, ""
 
 
 def _write_flat(t: Transitions, dataset_id: str, root: Path) -> None:

@@ -100,17 +100,20 @@ def test_changed_array_fails_the_digest(written):
 
 
 def test_missing_field_and_wrong_length_are_named(written):
+    # The file checksum catches any edit first; verify=False shows what the structural checks say.
     h5 = minari_io.dataset_path(DATASET_ID, written) / "data" / "main_data.hdf5"
     with h5py.File(h5, "a") as f:
         del f["episode_1/infos/qpos"]
         rewards = f["episode_3/rewards"][:]
         del f["episode_3/rewards"]
         f["episode_3/rewards"] = rewards[:-1]
-    with pytest.raises(ValueError, match=r"episode_1.*infos/qpos.*missing"):
-        read_minari(DATASET_ID, written)
+    with pytest.raises(minari_io.DataFileError, match=r"main_data.hdf5: `episode_1`.*infos/qpos.*missing"):
+        read_minari(DATASET_ID, written, verify=False)
     with h5py.File(h5, "a") as f:
         f["episode_1/infos/qpos"] = np.zeros((601, 2))
-    with pytest.raises(ValueError, match=r"episode_3.*`rewards` has 599 rows"):
+    with pytest.raises(minari_io.DataFileError, match=r"episode_3.*`rewards` has 599 rows"):
+        read_minari(DATASET_ID, written, verify=False)
+    with pytest.raises(minari_io.DataFileError, match=r"main_data.hdf5: has \d+ bytes where activerl.json"):
         read_minari(DATASET_ID, written)
 
 
