@@ -19,7 +19,7 @@ import activerl
 # Bottom first. Each entry is a package (with its submodules) or a single module.
 LAYERS: tuple[tuple[str, ...], ...] = (
     # base modules: atomic files, the machine record, the progress display, config range checks
-    ("activerl", "activerl.checks", "activerl.files", "activerl.machine", "activerl.progress"),
+    ("activerl.checks", "activerl.files", "activerl.machine", "activerl.progress"),
     # data layer: Transitions, DataSpec, ReplayBuffer, Minari I/O, transforms, caches
     ("activerl.datasets",),
     # environments, the registry, and each family's dataset generator and expert
@@ -32,6 +32,9 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("activerl.experiment",),
     ("activerl.report",),
     ("activerl.cli",),
+    # the package's front door (activerl/__init__.py alone): it imports activerl.tasks so that
+    # `import activerl` registers the Gymnasium envs, and no module of ours imports it
+    ("activerl",),
 )
 
 PACKAGE_ROOT = Path(activerl.__file__).parent
@@ -141,8 +144,8 @@ def test_every_declared_entry_exists():
 
 # --- The checker itself ---
 
-TOY_LAYERS = (("activerl", "activerl.files"), ("activerl.datasets",), ("activerl.tasks", "activerl.extra"),
-              ("activerl.cli",))
+TOY_LAYERS = (("activerl.files",), ("activerl.datasets",), ("activerl.tasks", "activerl.extra"),
+              ("activerl.cli",), ("activerl",))
 
 
 @pytest.mark.parametrize("source", [
