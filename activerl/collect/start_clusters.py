@@ -28,9 +28,8 @@ import networkx as nx
 import numpy as np
 from scipy.spatial import cKDTree
 
+from activerl.datasets.scaling import fit_statistics, standardise
 from activerl.files import atomic_write_with
-
-STD_EPS = 1e-3  # as DataSpec.from_transitions, so a constant coordinate does not divide by 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,7 +94,7 @@ class StartClusters:
         return int(self.labels.max()) + 1 if len(self.labels) else 0
 
     def _standardise(self, obs: np.ndarray) -> np.ndarray:
-        return (np.asarray(obs, np.float64) - self.mean) / self.std
+        return standardise(np.asarray(obs, np.float64), self.mean, self.std)
 
     def nearest_node(self, obs: np.ndarray) -> int:
         obs = np.asarray(obs, np.float64)
@@ -143,8 +142,8 @@ def cluster_states(observations: np.ndarray, config: StartClusterConfig, seed: i
     rng = np.random.default_rng(seed)
     n = min(config.sample_size, len(obs))
     nodes = np.sort(rng.choice(len(obs), size=n, replace=False))
-    mean, std = obs.mean(0), obs.std(0) + STD_EPS  # of all offline states, as the learners' spec
-    points = (obs[nodes] - mean) / std
+    mean, std = fit_statistics(obs)  # of all offline states, as the learners' spec (in float64 here)
+    points = standardise(obs[nodes], mean, std)
     graph = knn_graph(points, config.num_neighbors, config.length_scale, config.min_weight)
     communities = nx.community.louvain_communities(graph, weight="weight", resolution=config.resolution,
                                                    seed=int(rng.integers(2**31)))

@@ -11,6 +11,8 @@ import dataclasses
 
 import numpy as np
 
+from activerl.datasets.scaling import STD_EPS, fit_statistics
+
 FIELDS = ("observations", "actions", "rewards", "next_observations", "terminals", "timeouts")
 
 
@@ -106,13 +108,12 @@ class DataSpec:
 
     @staticmethod
     def from_transitions(t: Transitions, action_low: float = -1.0, action_high: float = 1.0,
-                         eps: float = 1e-3) -> DataSpec:
+                         eps: float = STD_EPS) -> DataSpec:
         if len(t) == 0:
             mean = np.zeros(t.obs_dim)
             std = np.ones(t.obs_dim)
         else:
-            mean = t.observations.mean(0)
-            std = t.observations.std(0) + eps
+            mean, std = fit_statistics(t.observations, eps)
         return DataSpec(
             obs_dim=t.obs_dim,
             act_dim=t.act_dim,

@@ -21,7 +21,8 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jnp
 
-from activerl.learners.networks import PolicyOutput, env_actions
+from activerl.datasets.scaling import env_actions
+from activerl.learners.networks import PolicyOutput
 
 
 def _check_obs(state, obs) -> None:

@@ -1,8 +1,10 @@
-"""Networks shared by every learner, and the conversions at their inputs and outputs.
+"""Networks shared by every learner and every uncertainty model, and the conversions at their inputs
+and outputs.
 
 All networks work in a *unit* action space [-1, 1]^A and on standardised observations;
 `unit_actions` / `env_actions` map to and from the task's action bounds, and `standardise`
-applies the offline statistics kept in the `DataSpec` (never refitted on a growing buffer).
+applies the offline statistics kept in the `DataSpec` (never refitted on a growing buffer). The
+conversions themselves are written once, in `activerl.datasets.scaling`.
 
 Ensembles put the member axis first (`[E, B, ...]`), as RLPD's `Ensemble` and OGBench's
 `ensemblize` do, so a reduction over members never mixes with one over actions or batch.
@@ -17,35 +19,26 @@ import flax.struct
 import jax
 import jax.numpy as jnp
 
+from activerl.datasets import scaling
+from activerl.datasets.scaling import unit_actions
 from activerl.datasets.transitions import DataSpec
 
 # --- Inputs and outputs ---
 
 
 def standardise(spec: DataSpec, obs: jax.Array, enabled: bool = True) -> jax.Array:
-    """(obs - mean) / std with the statistics fitted once on the offline data."""
-    if not enabled:
-        return obs
-    return (obs - jnp.asarray(spec.obs_mean, obs.dtype)) / jnp.asarray(spec.obs_std, obs.dtype)
-
-
-def unit_actions(spec: DataSpec, actions: jax.Array) -> jax.Array:
-    """Environment actions in [low, high] -> unit actions in [-1, 1]."""
-    low, high = jnp.asarray(spec.action_low), jnp.asarray(spec.action_high)
-    return 2.0 * (actions - low) / (high - low) - 1.0
-
-
-def env_actions(spec: DataSpec, unit: jax.Array) -> jax.Array:
-    """Unit actions in [-1, 1] -> environment actions, clipped to [low, high]."""
-    low, high = jnp.asarray(spec.action_low), jnp.asarray(spec.action_high)
-    return jnp.clip(low + (unit + 1.0) * 0.5 * (high - low), low, high)
+    """(obs - mean) / std with the statistics fitted once on the offline data; `obs` if not `enabled`
+    (a config's `normalize_obs`)."""
+    return scaling.standardise(obs, spec.obs_mean, spec.obs_std) if enabled else obs
 
 
 # --- Building blocks ---
 
 
 class MLP(nn.Module):
-    hidden_dims: Sequence[int]
+    """Dense layers with a ReLU between them, none on the output: `hidden_dims` (256,) is two Dense."""
+
+    hidden_dims: Sequence[int]  # widths of the hidden layers
     out_dim: int
     # LayerNorm after each hidden Dense, before the ReLU (as RLPD's and ReBRAC's critics): it
     # bounds the features, and so how far the critic can extrapolate to unseen actions

@@ -26,6 +26,7 @@ from pathlib import Path
 import flax.serialization
 import numpy as np
 
+from activerl.datasets.scaling import env_actions, standardise
 from activerl.datasets.transitions import DataSpec
 from activerl.files import atomic_write_bytes, atomic_write_json, read_json
 
@@ -57,7 +58,7 @@ class BehaviorPolicy:
         if x.ndim != 2 or x.shape[1] != self.spec.obs_dim:
             raise ValueError(f"Expect observations of shape [B, {self.spec.obs_dim}], actually: {x.shape}")
         if self.normalize_obs:
-            x = (x - np.asarray(self.spec.obs_mean, np.float32)) / np.asarray(self.spec.obs_std, np.float32)
+            x = standardise(x, self.spec.obs_mean, self.spec.obs_std)
         for w, b in self.layers[:-1]:
             x = np.maximum(x @ w + b, 0.0)
         w, b = self.layers[-1]
@@ -68,8 +69,7 @@ class BehaviorPolicy:
         """Actions [B, A] within the bounds: tanh(mean) if `rng` is None, else a policy sample."""
         mean, log_std = self._mean_log_std(obs)
         u = mean if rng is None else mean + np.exp(log_std) * rng.standard_normal(mean.shape, np.float32)
-        low, high = np.asarray(self.spec.action_low), np.asarray(self.spec.action_high)
-        return np.clip(low + (np.tanh(u) + 1.0) * 0.5 * (high - low), low, high).astype(np.float32)
+        return env_actions(self.spec, np.tanh(u)).astype(np.float32)
 
     # --- files ---
     def save(self, directory: str | os.PathLike, name: str) -> tuple[Path, Path]:

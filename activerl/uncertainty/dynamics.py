@@ -26,18 +26,12 @@ import jax
 import jax.numpy as jnp
 
 from activerl.datasets.replay_buffer import Batch, BufferArrays
+from activerl.datasets.scaling import unit_actions
 from activerl.datasets.transitions import DataSpec
+from activerl.learners.networks import MLP, standardise
 from activerl.uncertainty import training
 from activerl.uncertainty.metrics import disagreement
-from activerl.uncertainty.networks import (
-    MLP,
-    apply_per_member,
-    apply_shared,
-    center_action,
-    init_ensemble,
-    scale_actions,
-    standardize_obs,
-)
+from activerl.uncertainty.networks import apply_per_member, apply_shared, center_action, init_ensemble
 from activerl.uncertainty.training import UncertaintyState
 
 NAME = "dynamics"
@@ -71,7 +65,7 @@ def _model(config: DynamicsConfig, spec: DataSpec) -> MLP:
 
 
 def _inputs(spec: DataSpec, obs: jax.Array, actions: jax.Array) -> jax.Array:
-    return jnp.concatenate([standardize_obs(spec, obs), scale_actions(spec, actions)], axis=-1)
+    return jnp.concatenate([standardise(spec, obs), unit_actions(spec, actions)], axis=-1)
 
 
 def init(key: jax.Array, spec: DataSpec, config: DynamicsConfig) -> UncertaintyState:

@@ -29,17 +29,12 @@ import jax
 import jax.numpy as jnp
 
 from activerl.datasets.replay_buffer import Batch, BufferArrays
+from activerl.datasets.scaling import unit_actions
 from activerl.datasets.transitions import DataSpec
+from activerl.learners.networks import MLP, standardise
 from activerl.uncertainty import training
 from activerl.uncertainty.metrics import disagreement
-from activerl.uncertainty.networks import (
-    MLP,
-    apply_per_member,
-    apply_shared,
-    init_ensemble,
-    scale_actions,
-    standardize_obs,
-)
+from activerl.uncertainty.networks import apply_per_member, apply_shared, init_ensemble
 from activerl.uncertainty.training import UncertaintyState
 
 NAME = "representation"
@@ -94,10 +89,10 @@ def loss(params, state: UncertaintyState, batch: Batch, key: jax.Array) -> tuple
     del key
     state_enc, action_enc = _encoders(state.config)
     spec = state.spec
-    v = apply_per_member(state_enc, params["state"], standardize_obs(spec, batch.observations))  # [K, B, D]
-    v_pos = apply_per_member(state_enc, params["state"], standardize_obs(spec, batch.next_observations))
+    v = apply_per_member(state_enc, params["state"], standardise(spec, batch.observations))  # [K, B, D]
+    v_pos = apply_per_member(state_enc, params["state"], standardise(spec, batch.next_observations))
     v_neg = jnp.roll(v, 1, axis=1)  # [K, B, D]: another row's anchor state
-    v_hat = v + apply_per_member(action_enc, params["action"], scale_actions(spec, batch.actions))
+    v_hat = v + apply_per_member(action_enc, params["action"], unit_actions(spec, batch.actions))
     logit_pos = (v * v_pos).sum(-1)  # [K, B]
     logit_neg = (v * v_neg).sum(-1)
     contrastive = jax.nn.log_sigmoid(logit_pos) + jax.nn.log_sigmoid(-logit_neg)
@@ -117,14 +112,14 @@ def fit(state: UncertaintyState, buffer: BufferArrays, n_steps: int, key: jax.Ar
 def state_embeddings(state: UncertaintyState, obs: jax.Array) -> jax.Array:
     """obs [B, obs] -> E^s_k(s), [K, B, D]."""
     state_enc, _ = _encoders(state.config)
-    return apply_shared(state_enc, state.params["state"], standardize_obs(state.spec, obs))
+    return apply_shared(state_enc, state.params["state"], standardise(state.spec, obs))
 
 
 def pair_embeddings(state: UncertaintyState, obs: jax.Array, actions: jax.Array) -> jax.Array:
     """obs [B, obs], actions [B, M, act] -> E_k(s, a), [K, B, M, D]; E^s runs once per state."""
     _, action_enc = _encoders(state.config)
     v_s = state_embeddings(state, obs)  # [K, B, D]
-    v_a = apply_shared(action_enc, state.params["action"], scale_actions(state.spec, actions))  # [K, B, M, D]
+    v_a = apply_shared(action_enc, state.params["action"], unit_actions(state.spec, actions))  # [K, B, M, D]
     return v_s[:, :, None, :] + v_a
 
 

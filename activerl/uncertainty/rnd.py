@@ -21,16 +21,11 @@ import jax
 import jax.numpy as jnp
 
 from activerl.datasets.replay_buffer import Batch, BufferArrays
+from activerl.datasets.scaling import unit_actions
 from activerl.datasets.transitions import DataSpec
+from activerl.learners.networks import MLP, standardise
 from activerl.uncertainty import training
-from activerl.uncertainty.networks import (
-    MLP,
-    apply_per_member,
-    apply_shared,
-    init_ensemble,
-    scale_actions,
-    standardize_obs,
-)
+from activerl.uncertainty.networks import apply_per_member, apply_shared, init_ensemble
 from activerl.uncertainty.training import UncertaintyState
 
 NAME = "rnd"
@@ -59,7 +54,7 @@ def _net(config: RNDConfig) -> MLP:
 
 
 def _pair_inputs(spec: DataSpec, obs: jax.Array, actions: jax.Array) -> jax.Array:
-    return jnp.concatenate([standardize_obs(spec, obs), scale_actions(spec, actions)], axis=-1)
+    return jnp.concatenate([standardise(spec, obs), unit_actions(spec, actions)], axis=-1)
 
 
 def init(key: jax.Array, spec: DataSpec, config: RNDConfig) -> UncertaintyState:
@@ -83,7 +78,7 @@ def loss(params, state: UncertaintyState, batch: Batch, key: jax.Array) -> tuple
     del key
     net, spec = _net(state.config), state.spec
     err_s = _novelty(net, params["state"], state.fixed["state"],
-                     standardize_obs(spec, batch.observations), per_member=True).mean(1)  # [1]
+                     standardise(spec, batch.observations), per_member=True).mean(1)  # [1]
     err_p = _novelty(net, params["pair"], state.fixed["pair"],
                      _pair_inputs(spec, batch.observations, batch.actions), per_member=True).mean(1)
     return err_s + err_p, {"state_error": err_s, "pair_error": err_p}
@@ -100,7 +95,7 @@ def fit(state: UncertaintyState, buffer: BufferArrays, n_steps: int, key: jax.Ar
 def state_uncertainty(state: UncertaintyState, obs: jax.Array) -> jax.Array:
     """obs [B, obs] -> [B]: the state predictor's error."""
     training.check_scoring_inputs(state.spec, obs)
-    x = standardize_obs(state.spec, obs)
+    x = standardise(state.spec, obs)
     return _novelty(_net(state.config), state.params["state"], state.fixed["state"], x, False)[0]
 
 
