@@ -139,7 +139,8 @@ def child() -> None:
 
 def run_child(checkout: Path) -> dict[str, str]:
     env = {**os.environ, "PYTHONPATH": str(checkout.resolve())}
-    done = subprocess.run([sys.executable, __file__, "--child"], env=env, capture_output=True, text=True,
+    script = str(Path(__file__).resolve())  # this file runs in both checkouts' children
+    done = subprocess.run([sys.executable, script, "--child"], env=env, capture_output=True, text=True,
                           cwd=checkout)
     if done.returncode != 0:
         raise SystemExit(f"the child run on {checkout} failed:\n{done.stderr[-4000:]}")
