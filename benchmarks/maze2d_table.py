@@ -64,7 +64,7 @@ VARIANTS = {
     # "uncertainty-unrewarded", our extension; the 200-step cap kept): a trajectory is not
     # stopped while it is in the goal radius, where the paper's rule stops it once the goal is known.
     "y25k-unrewarded": {"learner_steps_per_epoch": 25_000,
-                        "agent_overrides": {"termination": "uncertainty-unrewarded"}},
+                        "agent_overrides": {"extensions.reward_stop": "not-on-reward"}},
     # ... and the uncertainty model refit on uniform batches of all the agent's data, where the
     # presets draw half of each refit batch from the newest epoch (our choice; the paper is
     # silent): on maze2d-large-hard the presets' active alternates between the goal region and
@@ -90,9 +90,9 @@ VARIANTS = {
     # LayerNorm critics (the latter shares y25k-noterm-ln's offline phase; its finetune twin is
     # y25k-noterm-ln's). The plain one did not learn large-hard seed 0 (final -1.1; RESULTS.md, session 18).
     "y25k-untilreward": {"learner_steps_per_epoch": 25_000,
-                         "agent_overrides": {"termination": "uncertainty-until-reward"}},
+                         "agent_overrides": {"extensions.reward_stop": "not-after-reward"}},
     "y25k-untilreward-ln": {"learner_steps_per_epoch": 25_000,
-                            "agent_overrides": {"termination": "uncertainty-until-reward"},
+                            "agent_overrides": {"extensions.reward_stop": "not-after-reward"},
                             "learner_overrides": {"critic_layer_norm": True}},
     # ... y25k-noterm with the candidates' velocities zeroed before the agent scores and starts
     # them (AgentConfig.start_at_rest, our diagnostic): on large-hard the starts drawn from rho-hat
@@ -101,19 +101,19 @@ VARIANTS = {
     # large-hard from the same candidates at rest? And does D+U (random ones) at rest learn as I+U does?
     # Neither did (A+U 16.0, D+U -3.4 on seed 2; RESULTS.md, session 21).
     "y25k-noterm-rest": {"learner_steps_per_epoch": 25_000,
-                         "agent_overrides": {**NO_EARLY_STOP, "start_at_rest": True}},
+                         "agent_overrides": {**NO_EARLY_STOP, "extensions.start_at_rest": True}},
     # ... y25k-noterm with the N candidates drawn from rho (N env resets) instead of rho-hat: the
     # active choice kept, the starts at the evaluation's own start distribution (our diagnostic:
     # on large-hard I+U from rho learns on three seeds, every run from rho-hat's states does not).
     "y25k-noterm-rhocand": {"learner_steps_per_epoch": 25_000,
-                            "agent_overrides": {**NO_EARLY_STOP, "candidates": "rho"}},
+                            "agent_overrides": {**NO_EARLY_STOP, "extensions.candidates": "rho"}},
     # ... y25k-noterm with half the trajectories started from rho instead of the active choice
     # (AgentConfig.rho_start_fraction, our extension): on large-hard no run whose starts are all
     # chosen collected a trajectory that leaves the data's region and then finds the goal, and
     # none scores from the evaluation's starts there; does keeping half of rho's starts fix it?
     # No (7.3 +- 4.8 over seeds 0-2, as A+U's 7.3; I+U 39.0; RESULTS.md, session 22).
     "y25k-noterm-rhomix": {"learner_steps_per_epoch": 25_000,
-                           "agent_overrides": {**NO_EARLY_STOP, "rho_start_fraction": 0.5}},
+                           "agent_overrides": {**NO_EARLY_STOP, "extensions.rho_start_fraction": 0.5}},
     # ... y25k-noterm with the restricted variant's travel capped at 400 steps instead of 200 (our
     # diagnostic; the paper gives no cap): on the large mazes its goal policy reached 93-100% of the
     # targets 0-3 cells away but 13-20% of those 8-11 cells away, whose reached travels took a
@@ -121,7 +121,7 @@ VARIANTS = {
     # More arrived (54%, from 35%), at 33% of the budget, and large-easy seed 0 learned less
     # (-3.2 against 61.3; RESULTS.md, session 23).
     "y25k-noterm-reach400": {"learner_steps_per_epoch": 25_000,
-                             "agent_overrides": {**NO_EARLY_STOP, "reach_max_steps": 400}},
+                             "agent_overrides": {**NO_EARLY_STOP, "start.reach_max_steps": 400}},
     # ... y25k-noterm with the restricted variant's travel only from a reset that is known
     # (AgentConfig.travel_only_from_known, our extension): on large-hard 75-78% of rho's resets lie
     # in the pruned region, which the travel to an offline state walks back out of (restricted
@@ -129,7 +129,7 @@ VARIANTS = {
     # 35.0 and 36.9); from an unknown reset the exploration begins at once. It learned on one seed
     # of three (-3.0, 20.7, -2.2), and medium-easy seed 0 less than restricted (RESULTS.md, session 24).
     "y25k-noterm-gated": {"learner_steps_per_epoch": 25_000,
-                          "agent_overrides": {**NO_EARLY_STOP, "travel_only_from_known": True}},
+                          "agent_overrides": {**NO_EARLY_STOP, "extensions.travel_only_from_known": True}},
     # ... y25k-noterm with 300k offline TD3+BC updates instead of the cpu protocol's 100k (the paper:
     # 1M): on large-hard the plain offline critic's value on the reward-free data ranges 0.09-2.4
     # over seeds at 100k updates and finetune learned only at the two lowest; trained longer
@@ -147,7 +147,7 @@ VARIANTS = {
     # seeds 0-3 against beta 0.3's 32.2 +- 43.2, and below it on both easy tasks (RESULTS.md,
     # sessions 25-26).
     "y25k-noterm-beta1": {"learner_steps_per_epoch": 25_000,
-                          "agent_overrides": {**NO_EARLY_STOP, "noise_scale": 1.0}},
+                          "agent_overrides": {**NO_EARLY_STOP, "exploration.noise_scale": 1.0}},
 }
 # The methods each variant runs (default: finetune and active).
 VARIANT_METHODS = {"y25k": ("finetune", "active", "rnd"), "y25k-noterm": ("active",),

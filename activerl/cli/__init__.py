@@ -14,6 +14,10 @@ import sys
 # numpy is first imported by any command.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+# What a user's input or files cause (the messages name the field, value or file at fault); set
+# ACTIVERL_TRACEBACK=1 to see the traceback instead.
+USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError)
+
 COMMANDS = {
     "data": ("activerl.cli.data", "generate, list and show offline datasets"),
     "run": ("activerl.cli.run", "run an experiment (offline phase + active epochs)"),
@@ -40,7 +44,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"activerl: unknown command {name!r}; known: {', '.join(COMMANDS)}", file=sys.stderr)
         return 2
     module = importlib.import_module(COMMANDS[name][0])
-    return int(module.main(rest) or 0)
+    try:
+        return int(module.main(rest) or 0)
+    except USER_ERRORS as e:  # bad input, a missing or corrupt file: one line, not a traceback
+        if os.environ.get("ACTIVERL_TRACEBACK"):
+            raise
+        print(f"activerl {name}: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

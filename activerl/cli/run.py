@@ -1,113 +1,91 @@
-"""`activerl run`: one experiment per seed, with a progress bar and a summary table."""
+"""`activerl run`: one experiment per seed, with a progress bar and a summary table.
+
+The flags are generated from the config tree (`ExperimentConfig`, its `agent`, `learner_config` and
+`model_config`), so every field is settable and its `--help` text is the field's comment. Values
+come in three layers: the task family's preset, the method's preset, then the flags given. The
+flags that choose the presets (`--task`, `--method`, `--learner`, `--model`, `--protocol`) are
+read first; `activerl run --task T --method M --help` shows the defaults of that combination.
+"""
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
-import sys
+import functools
+import typing
 
 import tyro
 
+# Shown by `--help` without `--task`.
+HELP_TASK = "maze2d-medium-easy"
 
-@dataclasses.dataclass
-class RunArgs:
-    """Run the offline phase (cached) and the active epochs of one method on one task."""
 
-    task: str  # e.g. maze2d-large-hard (`activerl data list` shows them all)
-    method: str = "active"  # offline, finetune, rnd, active, I+R..A+U, D+R..D+U, active-{max,mean,min,var},
-    # restricted; online-td3 and online-active (no offline data: use protocol online)
-    learner: str = "td3bc"  # td3bc, iql, cql, bc
+@dataclasses.dataclass(frozen=True)
+class RunOptions:
+    """How the runs are executed (not part of any run's config)."""
+
     seeds: tuple[int, ...] = (0,)  # one run per seed, one after the other
-    protocol: str = "cpu"  # cpu (fits 2 cores), paper (the appendix's compute) or online (zero dataset)
     runs_dir: str = "runs"  # root of the run directories
     resume: bool = False  # continue runs from their last epoch checkpoint
-    epochs: int | None = None  # override the protocol's epoch count
-    steps_per_epoch: int | None = None  # override X
-    offline_steps: int | None = None  # override N_offline
-    learner_steps_per_epoch: int | None = None  # override Y
-    model_fit_steps: int | None = None  # override the offline fit of the uncertainty model
-    model_refit_steps: int | None = None  # override the per-epoch refit
-    eval_episodes: int | None = None  # override evaluation episodes per epoch
-    num_samples: int | None = None  # size of the generated full dataset (default: D4RL's)
-    learner_online_fraction: float | None = None  # share of learner batches from collected data
-    epsilon: float | None = None  # override the exploration probability
-    noise_scale: float | None = None  # override beta (candidate-action noise)
-    threshold_percentile: float | None = None  # override the early-stop percentile
-    max_trajectory_steps: int | None = None  # override the per-trajectory cap
-    # override beta: uncertainty (paper), uncertainty-unrewarded, uncertainty-until-reward, horizon
-    termination: str | None = None
-    start_at_rest: bool | None = None  # active/random starts: zero the candidates' velocities (maze2d)
-    candidates: str | None = None  # active/random starts: draw the candidates from rho-hat (paper) or rho
-    rho_start_fraction: float | None = None  # active/random starts: this share starts from rho instead
-    reach_tolerance: float | None = None  # restricted: override the travel tolerance (maze: (x, y) units)
-    reach_max_steps: int | None = None  # restricted: override the travel-step cap
-    travel_only_from_known: bool | None = None  # restricted: no travel from a reset that is unknown
-    learner_set: tuple[str, ...] = ()  # learner config fields, FIELD=VALUE (e.g. critic_layer_norm=true)
-    model_set: tuple[str, ...] = ()  # uncertainty-model config fields, FIELD=VALUE (e.g. num_members=3)
-    variant: str | None = None  # label runs that depart from the preset: dir `<learner>-<method>+<variant>`
     progress: bool = True  # show a progress bar
     tensorboard: bool = False  # also write TensorBoard event files (needs the `tensorboard` extra)
 
-
-TOP_LEVEL = ("epochs", "steps_per_epoch", "offline_steps", "learner_steps_per_epoch", "model_fit_steps",
-             "model_refit_steps", "eval_episodes", "num_samples", "learner_online_fraction", "variant")
-AGENT_LEVEL = ("epsilon", "noise_scale", "threshold_percentile", "max_trajectory_steps", "termination",
-               "start_at_rest", "candidates", "rho_start_fraction", "reach_tolerance", "reach_max_steps",
-               "travel_only_from_known")
-
-
-def _parse_value(raw: str, default, flag: str, name: str):
-    """`raw` as the type of the field's default; bools take true/false/1/0, integer tuples
-    (layer widths) comma-separated integers."""
-    if isinstance(default, bool):
-        if raw.lower() not in ("true", "false", "1", "0"):
-            raise ValueError(f"{flag} {name}: expect true or false, actually: {raw!r}")
-        return raw.lower() in ("true", "1")
-    if isinstance(default, (int, float, str)):
-        try:
-            return type(default)(raw)
-        except ValueError:
-            raise ValueError(f"{flag} {name}: expect {type(default).__name__}, actually: {raw!r}") from None
-    if isinstance(default, tuple) and all(isinstance(v, int) for v in default):
-        try:
-            return tuple(int(v) for v in raw.split(","))
-        except ValueError:
-            raise ValueError(f"{flag} {name}: expect integers separated by commas, "
-                             f"actually: {raw!r}") from None
-    raise ValueError(f"{flag} {name}: a {type(default).__name__} field cannot be set from the command line")
+    def __post_init__(self):
+        if not self.seeds:
+            raise ValueError("Expect `--seeds` to name at least one seed, actually: none")
+        bad = [s for s in self.seeds if isinstance(s, bool) or not isinstance(s, int) or s < 0]
+        if bad:
+            raise ValueError(f"Expect `--seeds` to be integers >= 0, actually: {' '.join(map(str, bad))}")
 
 
-def field_overrides(pairs: tuple[str, ...], config_cls, flag: str) -> dict:
-    """FIELD=VALUE strings -> {field: value}, typed by the config class's defaults; a clear error
-    names the flag and the field (with the fields there are) on any bad pair."""
-    fields = {f.name: f for f in dataclasses.fields(config_cls)}
-    out = {}
-    for pair in pairs:
-        name, sep, raw = pair.partition("=")
-        if not sep or not name:
-            raise ValueError(f"{flag}: expect FIELD=VALUE, actually: {pair!r}")
-        if name not in fields:
-            raise ValueError(f"{flag}: {config_cls.__name__} has no field {name!r}; it has {sorted(fields)}")
-        f = fields[name]
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        out[name] = _parse_value(raw, default, flag, name)
-    return out
+def _preset_choices(argv: list[str]) -> dict:
+    """The flags that choose the presets, read before the config's own flags exist."""
+    parser = argparse.ArgumentParser(add_help=False)
+    for flag in ("task", "method", "learner", "model", "protocol"):
+        parser.add_argument(f"--{flag}")
+    known, _ = parser.parse_known_args(argv)
+    return {k: v for k, v in vars(known).items() if v is not None}
 
 
-def configs_from_args(args: RunArgs) -> list:
-    """Build and validate every seed's config before any work starts."""
-    from activerl.experiment.config import make_config
-    from activerl.experiment.methods import get_method
-    from activerl.learners.protocol import get_learner
-    from activerl.uncertainty.protocol import get_uncertainty_model
+@functools.cache
+def _command_class(learner_cls: type, model_cls: type) -> type:
+    """A `RunCommand` dataclass whose config names the concrete learner and model configs (tyro
+    needs concrete types to make their flags); `seed` is left out in favour of `--seeds`."""
+    from activerl.experiment.config import ExperimentConfig
 
-    overrides = {k: getattr(args, k) for k in TOP_LEVEL if getattr(args, k) is not None}
-    agent = {k: getattr(args, k) for k in AGENT_LEVEL if getattr(args, k) is not None}
-    learner_set = field_overrides(args.learner_set, get_learner(args.learner).config_cls, "--learner-set")
-    model_cls = get_uncertainty_model(get_method(args.method).model).config_cls
-    model_set = field_overrides(args.model_set, model_cls, "--model-set")
-    return [make_config(args.task, args.method, args.learner, seed, args.protocol, agent_overrides=agent,
-                        learner_overrides=learner_set, model_overrides=model_set, **overrides)
-            for seed in args.seeds]
+    concrete = dataclasses.dataclass(frozen=True)(type("ExperimentConfig", (ExperimentConfig,), {
+        "__annotations__": {"seed": tyro.conf.Suppress[int], "learner_config": learner_cls,
+                            "model_config": model_cls},
+        "__module__": ExperimentConfig.__module__, "__qualname__": "ExperimentConfig",
+        "__doc__": ExperimentConfig.__doc__}))
+    return dataclasses.make_dataclass("RunCommand", [
+        ("config", typing.Annotated[concrete, tyro.conf.arg(name="")]),
+        ("options", typing.Annotated[RunOptions, tyro.conf.arg(name="")]),
+    ], frozen=True)
+
+
+def parse(argv: list[str]) -> tuple[list, RunOptions]:
+    """Every seed's validated config and the run options; raises ValueError on bad input, before any
+    work starts."""
+    from activerl.experiment.config import ExperimentConfig, make_config
+
+    choices = _preset_choices(argv)
+    task = choices.pop("task", None)
+    if task is None and not {"-h", "--help"} & set(argv):
+        raise ValueError("Expect `--task` (e.g. maze2d-medium-easy; `activerl data list` shows them all)")
+    model = {"model": choices["model"]} if "model" in choices else {}
+    preset = make_config(task or HELP_TASK, choices.pop("method", "active"), choices.pop("learner", None),
+                         0, choices.pop("protocol", "cpu"), **model)
+    cls = _command_class(type(preset.learner_config), type(preset.model_config))
+    config_cls = typing.get_args(dataclasses.fields(cls)[0].type)[0]
+    default = cls(config=config_cls(**{f.name: getattr(preset, f.name) for f in dataclasses.fields(preset)}),
+                  options=RunOptions())
+    command = tyro.cli(cls, default=default, args=argv, prog="activerl run",
+                       description="Run the offline phase (cached) and the active epochs of one method "
+                                   "on one task.")
+    fields = {f.name: getattr(command.config, f.name) for f in dataclasses.fields(ExperimentConfig)}
+    configs = [ExperimentConfig(**{**fields, "seed": seed}) for seed in command.options.seeds]
+    return configs, command.options
 
 
 def summary_table(title: str, rows: list[tuple[str, list[dict]]]):
@@ -131,26 +109,20 @@ def score_scale_name(task) -> str:
 
 
 def main(argv: list[str]) -> int:
-    args = tyro.cli(RunArgs, args=argv, prog="activerl run")
-    try:
-        configs = configs_from_args(args)
-    except ValueError as e:
-        print(f"activerl run: {e}", file=sys.stderr)
-        return 2
+    configs, options = parse(argv)  # a ValueError reaches the user as one line (activerl.cli.main)
     from rich.console import Console
 
     from activerl.experiment.loop import run_experiment
     from activerl.progress import progress_for
+    from activerl.tasks import get_task
 
     rows = []
     for cfg in configs:
         label = f"{cfg.task} {cfg.run_name} seed {cfg.seed}"
-        with progress_for(label, args.progress) as progress:
-            metrics = run_experiment(cfg, args.runs_dir, resume=args.resume, progress=progress,
-                                     tensorboard=args.tensorboard)
+        with progress_for(label, options.progress) as progress:
+            metrics = run_experiment(cfg, options.runs_dir, resume=options.resume, progress=progress,
+                                     tensorboard=options.tensorboard)
         rows.append((f"{cfg.run_name} seed {cfg.seed}", metrics))
-    from activerl.tasks import get_task
-
-    scale = score_scale_name(get_task(args.task))
-    Console().print(summary_table(f"{args.task}: normalised score ({scale} reference returns)", rows))
+    scale = score_scale_name(get_task(configs[0].task))
+    Console().print(summary_table(f"{configs[0].task}: normalised score ({scale} reference returns)", rows))
     return 0

@@ -21,7 +21,7 @@ state distribution), the environment resets from rho and the agent first travels
     i = agent.propose_start(candidate_observations)     # the most uncertain candidate
     target, cluster = agent.propose_travel_target(candidate_observations[i])
     travel = 0
-    while not agent.travel_reached(obs, target) and travel < config.reach_max_steps:
+    while not agent.travel_reached(obs, target) and travel < config.start.reach_max_steps:
         action = agent.propose_travel_action(obs, target)   # goal-conditioned policy
         ... step and `observe` as above (travel steps are interactions too) ...
     # then the loop above, from where the travel ended
@@ -77,8 +77,7 @@ class ActiveAgent:
     def __init__(self, config: AgentConfig, learner: LearnerDef, learner_state, model: UncertaintyDef,
                  model_state, buffer: ReplayBuffer, seed: int, action_low=-1.0, action_high=1.0,
                  goal_policy: GoalPolicy | None = None, clusters: StartClusters | None = None):
-        config.validate()
-        if config.start == "reach" and (goal_policy is None or clusters is None):
+        if config.start.rule == "reach" and (goal_policy is None or clusters is None):
             raise ValueError("start rule 'reach' needs a `goal_policy` and `clusters` (built in the "
                              f"offline phase); got goal_policy={goal_policy!r}, clusters={clusters!r}")
         self.config = config
@@ -90,7 +89,7 @@ class ActiveAgent:
         self.action_high = np.broadcast_to(np.asarray(action_high, np.float32), (buffer.act_dim,))
         (self._policy_action, self._noisy_policy_action, self._most_uncertain_action,
          self._state_uncertainty) = _scoring_functions(
-            learner, model, config.num_action_samples, float(config.noise_scale))
+            learner, model, config.exploration.num_action_samples, float(config.exploration.noise_scale))
         self.threshold = float("-inf")
         self.last_state_uncertainty = float("nan")
         self.last_action_explored = False
@@ -131,10 +130,10 @@ class ActiveAgent:
         if n == 0:
             self.threshold = float("-inf")
             return self.threshold
-        k = min(n, self.config.threshold_sample_size)
+        k = min(n, self.config.termination.threshold_sample_size)
         idx = np.sort(self.rng.choice(n, size=k, replace=False))
         scores = self.state_uncertainties(self.buffer.observations[idx])
-        self.threshold = float(np.percentile(scores, self.config.threshold_percentile))
+        self.threshold = float(np.percentile(scores, self.config.termination.threshold_percentile))
         return self.threshold
 
     # --- ask ---
@@ -147,7 +146,7 @@ class ActiveAgent:
         if scores is not None and np.shape(scores) != (len(candidates),):
             raise ValueError(f"Expect one score per candidate, {len(candidates)}, "
                              f"actually: {np.shape(scores)}")
-        if self.config.start in ("active", "reach"):
+        if self.config.start.rule in ("active", "reach"):
             return int(np.argmax(self.state_uncertainties(candidates) if scores is None else scores))
         return int(self.rng.integers(len(candidates)))
 
@@ -166,12 +165,12 @@ class ActiveAgent:
     def travel_reached(self, obs: np.ndarray, target: np.ndarray) -> bool:
         """Start rule "reach": within `reach_tolerance` of `target` in goal space."""
         gap = self.goal_policy.goal_of(obs) - self.goal_policy.goal_of(target)
-        return bool(np.linalg.norm(gap) <= self.config.reach_tolerance)
+        return bool(np.linalg.norm(gap) <= self.config.start.reach_tolerance)
 
     def propose_action(self, obs: np.ndarray) -> np.ndarray:
         """pi: the action to execute in `obs`."""
         obs = jnp.asarray(obs, jnp.float32)
-        rule = self.config.exploration
+        rule = self.config.exploration.rule
         self.last_action_explored = False
         if rule == "random":
             self.last_action_explored = True
@@ -180,7 +179,7 @@ class ActiveAgent:
             action = self._noisy_policy_action(self.learner_state, obs, self._next_key())
         # Note: Algorithm 2 in the appendix writes `if epsilon <= Uniform(0, 1)`, which would
         # explore with probability 1 - epsilon; the text says "with probability epsilon", as here.
-        elif self.rng.random() < self.config.epsilon:
+        elif self.rng.random() < self.config.exploration.epsilon:
             self.last_action_explored = True
             action = self._most_uncertain_action(self.learner_state, self.model_state, obs, self._next_key())
         else:
@@ -193,20 +192,19 @@ class ActiveAgent:
     def should_stop(self, obs: np.ndarray, steps_taken: int, reward: float = 0.0,
                     rewarded: bool = False) -> bool:
         """beta: stop once the state `obs` is known, after at least `min_trajectory_steps` steps;
-        also at the per-trajectory cap. `reward` is that of the step that reached `obs` (rule
-        "uncertainty-unrewarded" does not stop on a rewarding step); `rewarded` says whether any
-        step of this trajectory so far earned reward (rule "uncertainty-until-reward" then never
-        stops it). (Terminal states and the horizon are the caller's to see.)"""
+        also at the per-trajectory cap. `reward` is that of the step that reached `obs` and
+        `rewarded` whether any step of this trajectory so far earned reward (the `reward_stop`
+        extension reads them). (Terminal states and the horizon are the caller's to see.)"""
         known = self.is_known(obs)  # scored on every call: the collector logs the uncertainty
-        rule = self.config.termination
-        if rule == "uncertainty-until-reward" and (rewarded or reward > 0):
+        term, reward_stop = self.config.termination, self.config.extensions.reward_stop
+        if reward_stop == "not-after-reward" and (rewarded or reward > 0):
             return False
-        cap = self.config.max_trajectory_steps
+        cap = term.max_trajectory_steps
         if cap is not None and steps_taken >= cap:
             return True
-        if rule == "horizon" or steps_taken < self.config.min_trajectory_steps:
+        if term.rule == "horizon" or steps_taken < term.min_trajectory_steps:
             return False
-        if rule == "uncertainty-unrewarded" and reward > 0:
+        if reward_stop == "not-on-reward" and reward > 0:
             return False
         return known
 

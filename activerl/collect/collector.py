@@ -59,30 +59,31 @@ class Collector:
         """(observation, candidates' max and median uncertainty, travel (target, cluster) or None)."""
         agent = self.agent
         # the fraction's draw only when it is on, so runs without it keep their random stream
-        from_rho = agent.config.start == "rho" or (
-            agent.config.rho_start_fraction > 0 and agent.rng.random() < agent.config.rho_start_fraction)
+        start, ext = agent.config.start, agent.config.extensions
+        from_rho = start.rule == "rho" or (
+            ext.rho_start_fraction > 0 and agent.rng.random() < ext.rho_start_fraction)
         if from_rho:
             return self._reset_from_rho(), None, None, None
-        if agent.config.start == "reach":
+        if start.rule == "reach":
             obs = self._reset_from_rho()
-            if agent.config.travel_only_from_known and not agent.is_known(obs):
+            if ext.travel_only_from_known and not agent.is_known(obs):
                 return obs, None, None, None  # already somewhere unknown: explore from here
-        if agent.config.candidates == "rho":
-            sims, cand_obs = self._reset_candidates(agent.config.num_candidates)
+        if ext.candidates == "rho":
+            sims, cand_obs = self._reset_candidates(start.num_candidates)
         else:
-            sims, cand_obs = self.task.candidate_states(agent.rng, agent.config.num_candidates)
-        if agent.config.start_at_rest:
+            sims, cand_obs = self.task.candidate_states(agent.rng, start.num_candidates)
+        if ext.start_at_rest:
             sims, cand_obs = self.task.at_rest(sims, cand_obs)
         scores = agent.state_uncertainties(cand_obs)
         index = agent.propose_start(cand_obs, scores)
-        if agent.config.start == "reach":
+        if start.rule == "reach":
             travel = agent.propose_travel_target(cand_obs[index])
             return obs, float(scores.max()), float(np.median(scores)), travel
         obs, _ = self.env.reset_to(sims[index])
         return obs, float(scores.max()), float(np.median(scores)), None
 
     def _reset_candidates(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """n draws of the environment's own reset (AgentConfig.candidates = "rho"):
+        """n draws of the environment's own reset (AgentConfig.extensions.candidates = "rho"):
         (sim_states, observations)."""
         sims, observations = [], []
         for _ in range(n):
@@ -112,7 +113,7 @@ class Collector:
         records: list[TrajectoryRecord] = []
         self._sim_states = []
         remaining = budget
-        cap = agent.config.max_trajectory_steps
+        cap = agent.config.termination.max_trajectory_steps
         while remaining > 0:
             obs, cand_max, cand_median, travel = self._start()
             start_obs = np.asarray(obs, np.float64)
@@ -122,7 +123,7 @@ class Collector:
             if travel is not None:
                 target = travel[0]
                 reached = agent.travel_reached(obs, target)
-                while not reached and reason is None and travel_steps < agent.config.reach_max_steps:
+                while not reached and reason is None and travel_steps < agent.config.start.reach_max_steps:
                     action = agent.propose_travel_action(obs, target)
                     next_obs, reward, terminated, reason = self._step(obs, action, remaining)
                     travel_steps, remaining, ret = travel_steps + 1, remaining - 1, ret + reward

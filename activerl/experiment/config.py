@@ -1,7 +1,15 @@
-"""An experiment fully described by one frozen config, saved as `config.json` with the run.
+"""An experiment fully described by one frozen config tree, saved as `config.json` with the run.
 
-Nested configs are stored as {"type": name, "params": {...}} so they can be rebuilt through
-the learner and uncertainty-model registries.
+    ExperimentConfig        task, method, seed, the schedule (E, X, Y, offline and model steps)
+      agent                 mu = (I, pi, beta): collect.config.AgentConfig
+      learner_config        the learner's own frozen config ({"type": name, "params": {...}})
+      model_config          the uncertainty model's ({"type": name, "params": {...}})
+
+Every node validates itself when it is built. `config.json` carries `schema_version`; schema 1 (no
+version: every run committed before the agent became a tree) is read by `from_dict` through
+`AgentConfig.from_legacy_dict`, and cache and behaviour keys are computed from the schema-1 layout,
+so both stay what they were. `make_config` builds a run's config from the family's preset, the
+method's preset and overrides, in that order.
 """
 
 from __future__ import annotations
@@ -12,13 +20,17 @@ import json
 import re
 import typing
 
+from activerl.checks import at_least, in_closed, non_negative
 from activerl.collect.config import AgentConfig
 from activerl.experiment.methods import get_method, make_agent_config
-from activerl.experiment.protocols import epochs_for, get_protocol
+from activerl.experiment.presets import get_family_preset
+from activerl.experiment.protocols import get_protocol
 from activerl.learners.protocol import get_learner
 from activerl.uncertainty.protocol import get_uncertainty_model
 
 VARIANT_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._=-]*")
+# The layout `to_dict` writes: 2 = the agent as a tree; 1 (no `schema_version` key) = a flat agent.
+SCHEMA_VERSION = 2
 
 # Fields added to a nested config after offline phases had been cached under hashes of it:
 # (class name, field). `key_dict` leaves such a field out while it holds its default, so every
@@ -30,6 +42,8 @@ def key_dict(value):
     """`dataclasses.asdict(value)` for cache keys: recursive, minus `FIELDS_ADDED_LATER` at their
     default. (Every other field counts, fine-tuning-only ones included: the cached offline state
     carries its config, so a run sharing it would fine-tune with the cached config's values.)"""
+    if isinstance(value, AgentConfig):  # keys from the schema-1 layout, so they did not move
+        return value.legacy_dict()
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         out = {}
         for f in dataclasses.fields(value):
@@ -76,31 +90,27 @@ class ExperimentConfig:
     # the preset. The offline phase does not depend on it and stays shared.
     variant: str = ""
 
-    def validate(self) -> None:
+    def __post_init__(self):
         get_method(self.method)
-        for name in ("epochs", "steps_per_epoch"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"Expect `{name}` to be positive, actually: {getattr(self, name)}")
-        for name in ("offline_steps", "learner_steps_per_epoch", "model_fit_steps", "model_refit_steps"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"Expect `{name}` >= 0, actually: {getattr(self, name)}")
-        if self.eval_episodes <= 0:
-            raise ValueError(f"Expect `eval_episodes` to be positive, actually: {self.eval_episodes}")
-        if not 0.0 <= self.refit_recent_fraction <= 1.0:
-            raise ValueError(
-                f"Expect `refit_recent_fraction` in [0, 1], actually: {self.refit_recent_fraction}"
-            )
-        if not 0.0 <= self.learner_online_fraction <= 1.0:
-            raise ValueError(
-                f"Expect `learner_online_fraction` in [0, 1], actually: {self.learner_online_fraction}"
-            )
+        non_negative(self, "seed", "dataset_seed", "offline_steps", "learner_steps_per_epoch",
+                     "model_fit_steps", "model_refit_steps")
+        for name in ("epochs", "steps_per_epoch", "eval_episodes", "train_chunk"):
+            at_least(self, name, 1)
+        if self.num_samples is not None:
+            at_least(self, "num_samples", 1)
+        in_closed(self, "refit_recent_fraction", 0.0, 1.0)
+        in_closed(self, "learner_online_fraction", 0.0, 1.0)
         if self.variant and not VARIANT_PATTERN.fullmatch(self.variant):
-            raise ValueError(
-                f"Expect `variant` to match {VARIANT_PATTERN.pattern}, actually: {self.variant!r}"
-            )
-        if self.train_chunk <= 0:
-            raise ValueError(f"Expect `train_chunk` to be positive, actually: {self.train_chunk}")
-        self.agent.validate()
+            raise ValueError(f"Expect `variant` to be a directory name matching {VARIANT_PATTERN.pattern}, "
+                             f"actually: {self.variant!r}")
+        for part, registry in (("learner", get_learner), ("model", get_uncertainty_model)):
+            cls = registry(getattr(self, part)).config_cls
+            given = type(getattr(self, f"{part}_config"))
+            if given is not cls:
+                raise ValueError(f"Expect `{part}_config` to be a {cls.__name__} (the config of {part} "
+                                 f"{getattr(self, part)!r}), actually: {given.__name__}")
+        if not isinstance(self.agent, AgentConfig):
+            raise ValueError(f"Expect `agent` to be an AgentConfig, actually: {type(self.agent).__name__}")
         if not get_method(self.method).offline_data:
             self._validate_from_scratch()
 
@@ -118,8 +128,8 @@ class ExperimentConfig:
         if getattr(self.learner_config, "normalize_obs", False):
             raise ValueError(f"Expect `normalize_obs` = False ({where}: there are no statistics to "
                              f"standardise observations with), actually: True")
-        if self.agent.start == "reach":
-            raise ValueError(f"Expect `agent.start` other than 'reach' ({where}: reach travels to "
+        if self.agent.start.rule == "reach":
+            raise ValueError(f"Expect `agent.start.rule` other than 'reach' ({where}: reach travels to "
                              "offline states)")
 
     @property
@@ -133,23 +143,47 @@ class ExperimentConfig:
 
     # --- serialisation ---
     def to_dict(self) -> dict:
-        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        d = {"schema_version": SCHEMA_VERSION,
+             **{f.name: getattr(self, f.name) for f in dataclasses.fields(self)}}
         d["agent"] = dataclasses.asdict(self.agent)
         d["learner_config"] = {"type": self.learner, "params": dataclasses.asdict(self.learner_config)}
         d["model_config"] = {"type": self.model, "params": dataclasses.asdict(self.model_config)}
         return d
 
     @staticmethod
-    def from_dict(d: dict) -> ExperimentConfig:
+    def from_dict(d: dict, source: str = "config") -> ExperimentConfig:
+        """Rebuild a config from `to_dict`'s output of any schema (`source` names it in errors)."""
         d = dict(d)
-        d["agent"] = AgentConfig(**d["agent"])
-        d["learner_config"] = _rebuild(get_learner(d["learner_config"]["type"]).config_cls,
-                                       d["learner_config"]["params"])
-        d["model_config"] = _rebuild(get_uncertainty_model(d["model_config"]["type"]).config_cls,
-                                     d["model_config"]["params"])
-        cfg = ExperimentConfig(**d)
-        cfg.validate()
-        return cfg
+        version = d.pop("schema_version", 1)
+        if version not in (1, SCHEMA_VERSION):
+            raise ValueError(f"{source}: unknown `schema_version` {version!r}; this activerl reads 1 and "
+                             f"{SCHEMA_VERSION}")
+        fields = {f.name for f in dataclasses.fields(ExperimentConfig)}
+        unknown = set(d) - fields
+        if unknown:
+            raise ValueError(f"{source}: unknown field(s) {sorted(unknown)}; known: {sorted(fields)}")
+        try:
+            d["agent"] = (AgentConfig.from_legacy_dict if version == 1 else AgentConfig.from_dict)(d["agent"])
+            d["learner_config"] = _rebuild(get_learner(d["learner_config"]["type"]).config_cls,
+                                           d["learner_config"]["params"])
+            d["model_config"] = _rebuild(get_uncertainty_model(d["model_config"]["type"]).config_cls,
+                                         d["model_config"]["params"])
+            return ExperimentConfig(**d)
+        except (KeyError, TypeError) as e:
+            raise ValueError(f"{source}: not a complete experiment config "
+                             f"({type(e).__name__}: {e})") from None
+        except ValueError as e:
+            raise ValueError(f"{source}: {e}") from None
+
+    def flat_dict(self) -> dict:
+        """`to_dict` with nested fields as dotted names (to compare two configs field by field)."""
+        def walk(prefix, value):
+            if isinstance(value, dict):
+                for k, v in value.items():
+                    yield from walk(f"{prefix}.{k}" if prefix else k, v)
+            else:
+                yield prefix, value
+        return dict(walk("", self.to_dict()))
 
     def offline_key(self, part: str) -> str:
         """A short hash of what the offline learner ("learner") or model ("model") depends on."""
@@ -195,38 +229,49 @@ def _rebuild(cls, params: dict):
     return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in params.items()})
 
 
-def make_config(task: str, method: str, learner: str = "td3bc", seed: int = 0, protocol: str = "cpu",
+def make_config(task: str, method: str, learner: str | None = None, seed: int = 0, protocol: str = "cpu",
                 agent_overrides: dict | None = None, learner_overrides: dict | None = None,
                 model_overrides: dict | None = None, **overrides) -> ExperimentConfig:
-    """The config of one run from presets; `overrides` replace top-level fields (e.g. epochs)."""
+    """The config of one run: the task family's preset first, the method's preset next, then the
+    overrides: `agent_overrides` by dotted name ({"exploration.epsilon": 0.3}), the learner's and the
+    model's by field, `overrides` top-level fields (e.g. epochs). `learner` None: the family's."""
     from activerl.tasks import get_task  # tasks import gymnasium; keep config import light
 
     m = get_method(method)
     p = get_protocol(protocol)
-    ldef = get_learner(learner)
     task_obj = get_task(task)
+    preset = get_family_preset(task_obj.family)
+    learner = learner or preset.learner
+    ldef = get_learner(learner)
     model_name = overrides.pop("model", m.model)
     mdef = get_uncertainty_model(model_name)
     model_params = dict(model_overrides or {})
     if m.metric is not None:
         model_params.setdefault("metric", m.metric)
-    if m.updates_per_transition is None and learner not in p.learner_steps_per_epoch:
-        raise ValueError(f"protocol {protocol!r} has no Y for learner {learner!r}")
+    hidden = {f.name: f for f in dataclasses.fields(mdef.config_cls)}.get("hidden")
+    if hidden is not None and isinstance(hidden.default, int):  # the representation ensemble's width
+        model_params.setdefault("hidden", preset.model_hidden)
+    y_table = (p.learner_steps_per_epoch if p.learner_steps_per_epoch is not None
+               else preset.learner_steps_per_epoch)
+    if m.updates_per_transition is None and learner not in y_table:
+        raise ValueError(f"protocol {protocol!r} has no Y for learner {learner!r}; "
+                         f"it has {', '.join(y_table)}")
     learner_fields = {f.name for f in dataclasses.fields(ldef.config_cls)}
     missing = sorted(k for k, _ in m.learner_defaults if k not in learner_fields)
     if missing:
         raise ValueError(f"method {method!r} sets learner field(s) {missing}, which learner {learner!r} "
                          f"has not (`learner`); use one that has, e.g. td3bc")
-    steps_per_epoch = overrides.get("steps_per_epoch", p.steps_per_epoch)
-    learner_steps = (p.learner_steps_per_epoch[learner] if m.updates_per_transition is None
+    x = p.steps_per_epoch if p.steps_per_epoch is not None else preset.steps_per_epoch
+    steps_per_epoch = overrides.get("steps_per_epoch", x)
+    learner_steps = (y_table[learner] if m.updates_per_transition is None
                      else m.updates_per_transition * steps_per_epoch)
     fields = dict(
         task=task, method=method, learner=learner, seed=seed, protocol=protocol,
-        epochs=epochs_for(p, task, task_obj.family), steps_per_epoch=p.steps_per_epoch,
+        epochs=p.epochs if p.epochs is not None else preset.epochs_for(task), steps_per_epoch=x,
         offline_steps=p.offline_steps, learner_steps_per_epoch=learner_steps,
         model=model_name, model_fit_steps=p.model_fit_steps, model_refit_steps=p.model_refit_steps,
         refit_recent_fraction=p.refit_recent_fraction, eval_episodes=p.eval_episodes,
-        agent=make_agent_config(m, task_obj.family, ldef.stochastic, **(agent_overrides or {})),
+        agent=make_agent_config(m, preset.agent_defaults(ldef.stochastic), **(agent_overrides or {})),
         learner_config=ldef.config_cls(**{**dict(m.learner_defaults), **(learner_overrides or {})}),
         model_config=mdef.config_cls(**model_params),
     )
@@ -235,6 +280,4 @@ def make_config(task: str, method: str, learner: str = "td3bc", seed: int = 0, p
     if unknown:
         raise ValueError(f"unknown experiment field(s) {sorted(unknown)}")
     fields.update(overrides)
-    cfg = ExperimentConfig(**fields)
-    cfg.validate()
-    return cfg
+    return ExperimentConfig(**fields)

@@ -71,7 +71,9 @@ class Method:
     learner_defaults: tuple[tuple[str, object], ...] = ()
 
     def agent_overrides(self) -> dict:
-        out = {"start": self.start, "exploration": self.exploration, "termination": self.termination}
+        """The preset's agent fields, by dotted name (see `AgentConfig.replace`)."""
+        out = {"start.rule": self.start, "exploration.rule": self.exploration,
+               "termination.rule": self.termination}
         if self.termination == "horizon":
             out.update(NO_EARLY_STOP)  # the baselines have no early stop at all, nor a length cap
         return out
@@ -108,17 +110,7 @@ def get_method(name: str) -> Method:
     return METHODS[name]
 
 
-def family_agent_defaults(family: str, stochastic_actor: bool) -> dict:
-    """Exploration defaults of the paper's appendix (epsilon, beta)."""
-    if stochastic_actor:  # IQL tasks: no added noise, the policy's own samples
-        return {"epsilon": 0.3, "noise_scale": 0.0}
-    if family == "maze2d":
-        return {"epsilon": 0.5, "noise_scale": 0.3}
-    return {"epsilon": 0.25, "noise_scale": 0.1}  # locomotion and the rest
-
-
-def make_agent_config(method: Method, family: str, stochastic_actor: bool, **overrides) -> AgentConfig:
-    fields = {**family_agent_defaults(family, stochastic_actor), **method.agent_overrides(), **overrides}
-    cfg = AgentConfig(**fields)
-    cfg.validate()
-    return cfg
+def make_agent_config(method: Method, family_defaults: dict, **overrides) -> AgentConfig:
+    """The agent of `method` on a task family: the family's preset (`experiment.presets`) first, the
+    method's preset next, `overrides` (dotted names) last."""
+    return AgentConfig().replace(**{**family_defaults, **method.agent_overrides(), **overrides})

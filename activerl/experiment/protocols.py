@@ -1,65 +1,52 @@
-"""Named compute protocols. `paper` is the appendix; `cpu` keeps the paper's interaction
-budget (X = 5000 per epoch and its epoch counts) and cuts compute instead (offline steps, Y,
-model refits), because the budget of interactions is what the method is about.
+"""Named compute protocols: how much compute a run spends, on top of its family's preset
+(`experiment.presets`, the paper's X, Y and epochs).
 
-`online` is for the zero-dataset methods (`online-td3`, `online-active`): no offline phase
-(0 offline steps and model fits), the paper's 300k environment steps in epochs of X = 1000, and
-fewer evaluation episodes, since it evaluates 300 times. Those methods set Y themselves from
-their updates per transition (1 and 5: Y = 1000 and 5000); its Y below is for a method that
-does not (TD3's one update per transition)."""
+`paper` is the appendix. `cpu` keeps the paper's interaction budget (X = 5000 per epoch and the
+family's epochs) and cuts compute instead (offline steps, Y, model refits), because the budget of
+interactions is what the method is about. `online` is for the zero-dataset methods (`online-td3`,
+`online-active`): no offline phase (0 offline steps and model fits), the paper's 300k environment
+steps in epochs of X = 1000, and fewer evaluation episodes, since it evaluates 300 times. Those
+methods set Y themselves from their updates per transition (1 and 5: Y = 1000 and 5000); its Y
+below is for a method that does not (TD3's one update per transition)."""
 
 from __future__ import annotations
 
 import dataclasses
+import types
 
 
 @dataclasses.dataclass(frozen=True)
 class Protocol:
     name: str
     offline_steps: int  # gradient steps of the offline phase
-    steps_per_epoch: int  # X: environment steps collected per epoch
-    learner_steps_per_epoch: dict[str, int]  # Y per learner
     model_fit_steps: int  # uncertainty-model steps in the offline phase
     model_refit_steps: int  # uncertainty-model steps after each epoch
     refit_recent_fraction: float  # share of each refit batch drawn from the newest epoch
     eval_episodes: int  # evaluation episodes from rho per epoch
-    epochs: dict[str, int]  # epochs per task group (see `epochs_for`)
+    # Y per learner when the protocol cuts the family's (None: the family preset's Y)
+    learner_steps_per_epoch: types.MappingProxyType | None = None
+    steps_per_epoch: int | None = None  # X when it differs from the family's (None: the family's)
+    epochs: int | None = None  # E for every task when it differs from the family's (None: the family's)
 
 
 PROTOCOLS = {
     "paper": Protocol(
-        name="paper",
-        offline_steps=1_000_000,
-        steps_per_epoch=5000,
-        learner_steps_per_epoch={"td3bc": 25_000, "iql": 50_000, "cql": 25_000, "bc": 25_000},
+        name="paper", offline_steps=1_000_000,
         model_fit_steps=50_000,  # the paper is silent; chosen
         model_refit_steps=10_000,  # the paper is silent; chosen
-        refit_recent_fraction=0.5,
-        eval_episodes=50,
-        epochs={"maze2d-medium": 8, "maze2d-umaze": 8, "maze2d-large": 16, "locomotion": 10, "antmaze": 8},
+        refit_recent_fraction=0.5, eval_episodes=50,
     ),
     "cpu": Protocol(
-        name="cpu",
-        offline_steps=100_000,
-        steps_per_epoch=5000,
-        learner_steps_per_epoch={"td3bc": 5000, "iql": 10_000, "cql": 5000, "bc": 5000},
-        model_fit_steps=10_000,
-        model_refit_steps=2000,
-        refit_recent_fraction=0.5,
-        eval_episodes=20,
-        epochs={"maze2d-medium": 8, "maze2d-umaze": 8, "maze2d-large": 16, "locomotion": 10, "antmaze": 8},
+        name="cpu", offline_steps=100_000, model_fit_steps=10_000, model_refit_steps=2000,
+        refit_recent_fraction=0.5, eval_episodes=20,
+        learner_steps_per_epoch=types.MappingProxyType({"td3bc": 5000, "iql": 10_000, "cql": 5000,
+                                                        "bc": 5000}),
     ),
     "online": Protocol(
-        name="online",
-        offline_steps=0,
-        steps_per_epoch=1000,
-        learner_steps_per_epoch={"td3bc": 1000},
-        model_fit_steps=0,
+        name="online", offline_steps=0, model_fit_steps=0,
         model_refit_steps=400,  # the paper is silent; the cpu protocol's 0.4 refits per step
-        refit_recent_fraction=0.5,
-        eval_episodes=5,
-        epochs={"maze2d-medium": 300, "maze2d-umaze": 300, "maze2d-large": 300, "locomotion": 300,
-                "antmaze": 300},
+        refit_recent_fraction=0.5, eval_episodes=5,
+        learner_steps_per_epoch=types.MappingProxyType({"td3bc": 1000}), steps_per_epoch=1000, epochs=300,
     ),
 }
 
@@ -68,12 +55,3 @@ def get_protocol(name: str) -> Protocol:
     if name not in PROTOCOLS:
         raise ValueError(f"unknown protocol {name!r}; known: {', '.join(PROTOCOLS)}")
     return PROTOCOLS[name]
-
-
-def epochs_for(protocol: Protocol, task_name: str, family: str) -> int:
-    for prefix in ("maze2d-umaze", "maze2d-medium", "maze2d-large"):
-        if task_name.startswith(prefix):
-            return protocol.epochs[prefix]
-    if family in protocol.epochs:
-        return protocol.epochs[family]
-    raise ValueError(f"protocol {protocol.name!r} has no epoch count for task {task_name!r} ({family})")

@@ -106,3 +106,11 @@ def line_model(pair_prefers: float = 1.0) -> UncertaintyDef:
 
 LEARNER_STATE = {"gain": jnp.asarray(1.0)}
 MODEL_STATE = {"scale": jnp.asarray(1.0)}
+
+
+def agent_config(**fields):
+    """An AgentConfig from `<group>__<field>` keywords, e.g.
+    `agent_config(start__rule="random", exploration__epsilon=0.0)`."""
+    from activerl.collect.config import AgentConfig
+
+    return AgentConfig().replace(**{k.replace("__", "."): v for k, v in fields.items()})

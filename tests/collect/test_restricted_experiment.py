@@ -16,13 +16,13 @@ from tests.experiment.test_loop import tiny_config
 def restricted(tmp_path_factory):
     root = tmp_path_factory.mktemp("restricted")
     # a short travel cap, so the tiny budget also reaches the exploration phase
-    cfg = tiny_config("restricted", agent_overrides={"reach_max_steps": 30})
+    cfg = tiny_config("restricted", agent_overrides={"start.reach_max_steps": 30})
     return cfg, root, loop.run_experiment(cfg, root)
 
 
 def test_restricted_run_spends_the_budget_with_travel(restricted):
     cfg, root, metrics = restricted
-    assert cfg.agent.start == "reach" and cfg.agent.reach_max_steps == 30
+    assert cfg.agent.start.rule == "reach" and cfg.agent.start.reach_max_steps == 30
     assert [m["env_steps"] for m in metrics] == [0, 150, 300]
     run = RunDir(run_path_for(root, cfg))
     travelled = 0

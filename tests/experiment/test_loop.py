@@ -151,7 +151,7 @@ def test_bad_configs_fail_before_any_work(bad, match):
 
 def test_epsilon_outside_unit_interval_is_rejected():
     with pytest.raises(ValueError, match="epsilon"):
-        make_config("maze2d-medium-easy", "active", agent_overrides={"epsilon": 1.2}, **TINY)
+        make_config("maze2d-medium-easy", "active", agent_overrides={"exploration.epsilon": 1.2}, **TINY)
 
 
 def test_sweep_skips_finished_runs_and_respects_its_time_budget(straight, tmp_path):
@@ -184,7 +184,7 @@ def test_a_run_under_a_second_name_is_not_run_again(straight, tmp_path):
     assert tiny_config("active", epochs=3).behaviour_key() != cfg.behaviour_key()
     assert tiny_config("active-min").behaviour_key() != cfg.behaviour_key()
     # D+U starts at a random candidate: neither A+U's most uncertain one nor I+U's reset from rho
-    assert tiny_config("D+U").agent.start == "random"
+    assert tiny_config("D+U").agent.start.rule == "random"
     assert len({tiny_config(m).behaviour_key() for m in ("D+U", "A+U", "I+U")}) == 3
 
     alias = tiny_config("active-max")

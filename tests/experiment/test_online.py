@@ -40,10 +40,11 @@ def test_presets_are_td3_without_offline_statistics_and_keep_the_update_ratio():
         assert make_config("maze2d-medium-easy", method, protocol="online",
                            steps_per_epoch=200).learner_steps_per_epoch == ratio * 200
     td3 = make_config("maze2d-medium-easy", "online-td3", protocol="online").agent
-    assert (td3.start, td3.exploration, td3.termination, td3.max_trajectory_steps) == \
-        ("rho", "policy", "horizon", None)
+    assert (td3.start.rule, td3.exploration.rule, td3.termination.rule) == ("rho", "policy", "horizon")
+    assert td3.termination.max_trajectory_steps is None
     active = make_config("maze2d-medium-easy", "online-active", protocol="online").agent
-    assert (active.start, active.exploration, active.termination) == ("active", "uncertainty", "uncertainty")
+    assert (active.start.rule, active.exploration.rule, active.termination.rule) == \
+        ("active", "uncertainty", "uncertainty")
 
 
 def test_starts_from_scratch_and_spends_the_budget_exactly(online_run):
@@ -97,7 +98,7 @@ def test_resume_without_offline_data_equals_an_uninterrupted_run(online_run, tmp
     ("online-active", dict(model_fit_steps=10), "model_fit_steps"),
     ("online-active", dict(learner_steps_per_epoch=0), "learner_steps_per_epoch"),
     ("online-active", dict(learner_overrides={**LEARNER, "normalize_obs": True}), "normalize_obs"),
-    ("online-active", dict(agent_overrides={"start": "reach"}), "agent.start"),
+    ("online-active", dict(agent_overrides={"start.rule": "reach"}), "agent.start.rule"),
     ("online-td3", dict(learner="iql", learner_overrides={}), "learner"),
 ])
 def test_configs_that_make_no_sense_are_rejected(method, kw, match):

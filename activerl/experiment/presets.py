@@ -1,0 +1,76 @@
+"""The paper's settings per task family, the first layer of every run's config.
+
+A run's config is built in three layers: the family's preset (this module: which learner, the
+agent's epsilon and beta, the ensemble's width, X, Y and the epochs the paper gives for the
+family), then the method's preset (`experiment.methods`: start, exploration, termination), then
+the user's overrides. The compute protocol (`experiment.protocols`) scales the offline phase, the
+model fits and the evaluation, and may cut Y for this CPU. A new family plugs in by adding its
+`FamilyPreset` to `FAMILY_PRESETS`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+
+from activerl.checks import at_least, in_closed, non_negative
+
+
+@dataclasses.dataclass(frozen=True)
+class FamilyPreset:
+    family: str  # the tasks' `family` attribute
+    learner: str  # the paper's offline and fine-tuning learner for the family
+    # epsilon and beta (noise) of the exploration for a deterministic actor (appendix)
+    epsilon: float
+    noise_scale: float
+    # epochs E by task-name prefix (the longest matching prefix wins; "" = any task of the family)
+    epochs: types.MappingProxyType
+    # width of the representation ensemble's hidden layers (appendix: 256; 512 antmaze and Go1)
+    model_hidden: int = 256
+    # X: environment steps collected per epoch (appendix: 5,000 for every family)
+    steps_per_epoch: int = 5000
+    # Y: learner updates after each epoch's collection, per learner (appendix: 25k TD3+BC, 50k IQL)
+    learner_steps_per_epoch: types.MappingProxyType = dataclasses.field(
+        default_factory=lambda: types.MappingProxyType({"td3bc": 25_000, "iql": 50_000, "cql": 25_000,
+                                                        "bc": 25_000}))
+    # epsilon and beta for a stochastic actor (IQL): "no noise, the policy's own samples" (appendix)
+    stochastic_epsilon: float = 0.3
+    stochastic_noise_scale: float = 0.0
+
+    def __post_init__(self):
+        in_closed(self, "epsilon", 0.0, 1.0)
+        in_closed(self, "stochastic_epsilon", 0.0, 1.0)
+        non_negative(self, "noise_scale", "stochastic_noise_scale")
+        at_least(self, "model_hidden", 1)
+        at_least(self, "steps_per_epoch", 1)
+
+    def epochs_for(self, task_name: str) -> int:
+        matches = [p for p in self.epochs if task_name.startswith(p)]
+        if not matches:
+            raise ValueError(f"family {self.family!r} has no epoch count for task {task_name!r}; "
+                             f"prefixes: {', '.join(self.epochs)}")
+        return self.epochs[max(matches, key=len)]
+
+    def agent_defaults(self, stochastic_actor: bool) -> dict:
+        """The agent fields this preset sets, by dotted name (see `AgentConfig.replace`)."""
+        if stochastic_actor:
+            return {"exploration.epsilon": self.stochastic_epsilon,
+                    "exploration.noise_scale": self.stochastic_noise_scale}
+        return {"exploration.epsilon": self.epsilon, "exploration.noise_scale": self.noise_scale}
+
+
+FAMILY_PRESETS = {
+    p.family: p for p in (
+        FamilyPreset("maze2d", learner="td3bc", epsilon=0.5, noise_scale=0.3,
+                     epochs=types.MappingProxyType({"maze2d-umaze": 8, "maze2d-medium": 8,
+                                                    "maze2d-large": 16})),
+        FamilyPreset("locomotion", learner="td3bc", epsilon=0.25, noise_scale=0.1,
+                     epochs=types.MappingProxyType({"": 10})),
+    )
+}
+
+
+def get_family_preset(family: str) -> FamilyPreset:
+    if family not in FAMILY_PRESETS:
+        raise ValueError(f"no preset for task family {family!r}; known: {', '.join(FAMILY_PRESETS)}")
+    return FAMILY_PRESETS[family]
