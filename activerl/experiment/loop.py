@@ -276,7 +276,6 @@ def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = 
                    progress=None, tensorboard: bool = False) -> list[dict]:
     """Run (or resume) one experiment; returns its metrics lines. With `tensorboard`, epoch
     metrics also go to TensorBoard event files in the run's `tensorboard/` directory."""
-    cfg.validate()
     progress = progress or NullProgress()
     runs_root = Path(runs_root)
     run = RunDir(run_path_for(runs_root, cfg))
@@ -327,7 +326,7 @@ def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = 
         return run.read_metrics()
 
     goal_policy = clusters = None
-    if cfg.agent.start == "reach":
+    if cfg.agent.start.rule == "reach":
         goal_policy, clusters = reach_phase(cfg, task, offline, spec, runs_root, progress)
     agent = ActiveAgent(cfg.agent, learner, learner_state, model, model_state, buffer, seed=cfg.seed,
                         action_low=spec.action_low, action_high=spec.action_high,
