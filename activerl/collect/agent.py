@@ -32,6 +32,7 @@ that resumes from a checkpoint draws exactly what an uninterrupted one would.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import jax
@@ -40,6 +41,7 @@ import numpy as np
 
 from activerl.collect.config import AgentConfig
 from activerl.collect.goal_policy import GoalPolicy
+from activerl.collect.refit import AgentState, RefitPlan, refit
 from activerl.collect.start_clusters import StartClusters
 from activerl.datasets.replay_buffer import ReplayBuffer
 from activerl.datasets.transitions import Transitions
@@ -82,15 +84,15 @@ class ActiveAgent:
                              f"offline phase); got goal_policy={goal_policy!r}, clusters={clusters!r}")
         self.config = config
         self.goal_policy, self.clusters = goal_policy, clusters
-        self.learner, self.learner_state = learner, learner_state
-        self.model, self.model_state = model, model_state
-        self.buffer = buffer
+        self.learner, self.model = learner, model
+        # Everything the agent acts on, in one value: `refit` returns the next one, and the
+        # experiment loop reads (and checkpoints) this one rather than keeping copies of its own.
+        self.state = AgentState(learner_state, model_state, buffer)
         self.action_low = np.broadcast_to(np.asarray(action_low, np.float32), (buffer.act_dim,))
         self.action_high = np.broadcast_to(np.asarray(action_high, np.float32), (buffer.act_dim,))
         (self._policy_action, self._noisy_policy_action, self._most_uncertain_action,
          self._state_uncertainty) = _scoring_functions(
             learner, model, config.exploration.num_action_samples, float(config.exploration.noise_scale))
-        self.threshold = float("-inf")
         self.last_state_uncertainty = float("nan")
         self.last_action_explored = False
         self._pending: list[tuple] = []
@@ -107,12 +109,26 @@ class ActiveAgent:
         self._key, key = jax.random.split(self._key)
         return key
 
-    # --- models ---
-    def set_models(self, learner_state=None, model_state=None) -> None:
-        if learner_state is not None:
-            self.learner_state = learner_state
-        if model_state is not None:
-            self.model_state = model_state
+    # --- state ---
+    @property
+    def learner_state(self):
+        return self.state.learner_state
+
+    @property
+    def model_state(self):
+        return self.state.model_state
+
+    @property
+    def buffer(self) -> ReplayBuffer:
+        return self.state.buffer
+
+    @property
+    def threshold(self) -> float:
+        return self.state.threshold
+
+    @threshold.setter
+    def threshold(self, value: float) -> None:
+        self.state = dataclasses.replace(self.state, threshold=float(value))
 
     def state_uncertainties(self, observations: np.ndarray, chunk: int = 8192) -> np.ndarray:
         return score_in_chunks(self._state_uncertainty, self.model_state, observations, chunk)
@@ -127,7 +143,7 @@ class ActiveAgent:
         """Threshold = a percentile of the uncertainties of the agent's own states (its buffer:
         offline data plus what it collected), never of data it does not have."""
         n = self.buffer.size
-        if n == 0:
+        if n == 0:  # nothing is known yet: no uncertainty stop
             self.threshold = float("-inf")
             return self.threshold
         k = min(n, self.config.termination.threshold_sample_size)
@@ -234,25 +250,21 @@ class ActiveAgent:
             episode_ids=episode_ids, source="<collected>",
         )
 
-    def refit(self, model_steps: int = 1000, learner_steps: int = 0) -> dict:
-        """Move recorded transitions into the buffer, refit the uncertainty model (and, if asked,
-        train the policy), then recompute the threshold. Returns a few statistics. With an empty
+    def refit(self, model_steps: int = 1000, learner_steps: int = 0, progress=None) -> dict:
+        """Move recorded transitions into the buffer, train the policy (`learner_steps`), refit the
+        uncertainty model (`model_steps`), then recompute the threshold: `collect.refit.refit`, the
+        experiment loop's own epoch path. Returns its statistics and the threshold. With an empty
         buffer (an agent without offline data that has observed nothing yet) nothing is fitted."""
         first_id = int(self.buffer.episode_ids[: self.buffer.size].max() + 1) if self.buffer.size else 0
         new = self.take_pending(first_id)
-        stats = {"new_transitions": len(new)}
-        if len(new):
-            self.buffer.add(new, mark_recent=True)
-            stats["new_uncertainty_before"] = float(self.state_uncertainties(new.observations).mean())
-        if self.buffer.size == 0:
-            model_steps = learner_steps = 0
-        arrays = self.buffer.arrays()
-        if model_steps > 0:
-            self.model_state, _ = self.model.fit(self.model_state, arrays, model_steps, self._next_key())
-        if learner_steps > 0:
-            self.learner_state, _ = self.learner.train(self.learner_state, arrays, learner_steps,
-                                                       self._next_key())
-        if len(new):
-            stats["new_uncertainty_after"] = float(self.state_uncertainties(new.observations).mean())
+        plan = RefitPlan(learner_steps=learner_steps, model_steps=model_steps,
+                         learner_key=self._next_key(), model_key=self._next_key())
+        self.state, stats = refit(self.learner, self.model, self.state, new, plan,
+                                  state_uncertainty=self.mean_state_uncertainty, progress=progress)
+        stats = {k: v for k, v in stats.items() if not k.endswith("_metrics")}
         stats["threshold"] = self.fit_threshold()
         return stats
+
+    def mean_state_uncertainty(self, model_state, observations: np.ndarray) -> float:
+        """The mean state uncertainty of `observations` under `model_state` (a refit's before/after)."""
+        return float(score_in_chunks(self._state_uncertainty, model_state, observations, 8192).mean())

@@ -23,6 +23,10 @@ with the same updates per transition, the policy acting X steps between refreshe
 
 All randomness of epoch e derives from (seed, e), so a run resumed from the checkpoint of epoch
 e - 1 computes exactly what an uninterrupted run does.
+
+`run_experiment` is four named phases: `open_run` (the run directory, new or resumed, and the
+data), `start_state` (the offline phase or the checkpoint: the agent's state), `run_epoch`
+(threshold, collection, `collect.refit.refit`, evaluation) and `write_epoch` (records, checkpoint).
 """
 
 from __future__ import annotations
@@ -38,8 +42,9 @@ import numpy as np
 from activerl.collect.agent import ActiveAgent
 from activerl.collect.collector import Collector
 from activerl.collect.goal_policy import GoalPolicy, GoalPolicyConfig, train_goal_policy
+from activerl.collect.refit import AgentState, RefitPlan, refit, train_in_chunks
 from activerl.collect.start_clusters import StartClusterConfig, StartClusters, cluster_states
-from activerl.datasets.replay_buffer import BufferArrays, ReplayBuffer
+from activerl.datasets.replay_buffer import ReplayBuffer
 from activerl.datasets.transitions import DataSpec, Transitions
 from activerl.experiment.config import ExperimentConfig
 from activerl.experiment.evaluation import Episodes, evaluate_episodes
@@ -60,23 +65,6 @@ _LEARNER_INIT, _LEARNER_TRAIN, _MODEL_INIT, _MODEL_FIT, _GOAL_POLICY, _CLUSTERS 
 
 def _key(seed: int, epoch: int, purpose: int) -> jax.Array:
     return jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(seed), epoch), purpose)
-
-
-def _chunks(total: int, chunk: int) -> list[int]:
-    return [chunk] * (total // chunk) + ([total % chunk] if total % chunk else [])
-
-
-def _train_in_chunks(train_fn, state, arrays: BufferArrays, n_steps: int, key, chunk: int, progress):
-    """`train_fn(state, arrays, n, key)` in chunks of `chunk` steps (one compile per chunk size);
-    returns the state and the mean of each metric over the last chunk."""
-    if n_steps > 0 and int(arrays.size) == 0:  # sampling below size 0 would silently read padding
-        raise ValueError(f"cannot train {n_steps} steps on an empty buffer")
-    last = {}
-    for i, n in enumerate(_chunks(n_steps, chunk)):
-        state, metrics = train_fn(state, arrays, n, jax.random.fold_in(key, i))
-        last = mean_metrics(metrics)
-        progress.advance(n)
-    return state, last
 
 
 def _scores(task, episodes: Episodes) -> dict:
@@ -147,7 +135,7 @@ def offline_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataS
         learner_state = learner.init(_key(cfg.seed, 0, _LEARNER_INIT), spec, cfg.learner_config)
         progress.phase("offline: training the learner", cfg.offline_steps)
         t0 = time.time()
-        learner_state, train_metrics = _train_in_chunks(
+        learner_state, train_metrics = train_in_chunks(
             learner.train, learner_state, arrays, cfg.offline_steps, _key(cfg.seed, 0, _LEARNER_TRAIN),
             cfg.train_chunk, progress)
         train_time = time.time() - t0
@@ -167,7 +155,7 @@ def offline_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataS
         arrays = arrays if arrays is not None else ReplayBuffer.from_transitions(offline).arrays()
         model_state = model.init(_key(cfg.seed, 0, _MODEL_INIT), spec, cfg.model_config)
         progress.phase(f"offline: fitting the {cfg.model} model", cfg.model_fit_steps)
-        model_state, _ = _train_in_chunks(model.fit, model_state, arrays, cfg.model_fit_steps,
+        model_state, _ = train_in_chunks(model.fit, model_state, arrays, cfg.model_fit_steps,
                                           _key(cfg.seed, 0, _MODEL_FIT), cfg.train_chunk, progress)
         model.save(model_state, mdir / "model.msgpack")
     machine_file = ldir / OFFLINE_MACHINE_FILE
@@ -231,10 +219,6 @@ def eval_seed(seed: int, epoch: int) -> int:
     return 1_000_003 * (seed + 1) + epoch
 
 
-def _with_recent_fraction(model_state, fraction: float):
-    return model_state.replace(config=dataclasses.replace(model_state.config, recent_fraction=fraction))
-
-
 def _save_uncertainty_grid(run: RunDir, epoch: int, task, model, model_state) -> None:
     """For maze tasks, the state-uncertainty grid the next epoch's agent will use (figures)."""
     if not hasattr(task, "layout"):
@@ -272,130 +256,170 @@ def _travel_summary(new: Transitions, records) -> dict:
             "travel_reached_fraction": float(np.mean([bool(r.travel_reached) for r in travelled]))}
 
 
+@dataclasses.dataclass(frozen=True)
+class _Run:
+    """What every phase of one run reads."""
+
+    cfg: ExperimentConfig
+    dir: RunDir
+    runs_root: Path
+    task: object
+    learner: object
+    model: object
+    method: object
+    offline: Transitions
+    spec: DataSpec
+
+
+def open_run(cfg: ExperimentConfig, runs_root: str | Path, resume: bool) -> _Run:
+    """Phase 1: the run directory (a new one, or the one to resume, written by the same config)
+    and the task's offline data."""
+    runs_root = Path(runs_root)
+    run = RunDir(run_path_for(runs_root, cfg))
+    if run.config_path.exists():
+        if not resume:
+            raise FileExistsError(f"{run.root} already holds a run; pass --resume to continue it, "
+                                  "or choose another runs directory")
+        stored = ExperimentConfig.from_dict(run.read_config(), source=str(run.config_path))
+        if stored != cfg:
+            was, now = stored.flat_dict(), cfg.flat_dict()
+            diff = ", ".join(f"{k}: {was.get(k)!r} -> {now.get(k)!r}" for k in sorted(set(was) | set(now))
+                             if was.get(k) != now.get(k))
+            raise ValueError(f"{run.config_path} was written by a different config ({diff}); "
+                             "resume with the same settings or use another runs directory")
+    run.write_config(cfg.to_dict())
+    task = get_task(cfg.task, num_samples=cfg.num_samples, seed=cfg.dataset_seed)
+    method = get_method(cfg.method)
+    offline = task.offline_dataset() if method.offline_data else no_offline_data(task)
+    return _Run(cfg, run, runs_root, task, get_learner(cfg.learner), get_uncertainty_model(cfg.model), method,
+                offline, _spec_for(task, offline))
+
+
+def start_state(r: _Run, resume: bool, progress) -> tuple[AgentState, int, int]:
+    """Phase 2: the agent's state at the first epoch to run, from the last checkpoint or from the
+    offline phase (which also writes the epoch-0 metrics line); returns (state, epochs done, env steps)."""
+    cfg = r.cfg
+    checkpoint = r.dir.latest_checkpoint() if resume else None
+    if r.method.offline_data:
+        learner_state, offline_eval, model_state, learner_machine = offline_phase(
+            cfg, r.task, r.offline, r.spec, r.runs_root, progress)
+    else:
+        learner_state, offline_eval, model_state = scratch_phase(cfg, r.task, r.spec, checkpoint is None,
+                                                                 progress)
+        learner_machine = None  # no offline phase
+    if checkpoint is not None:
+        learner_state = r.learner.load(checkpoint / "learner.msgpack")
+        model_state = r.model.load(checkpoint / "model.msgpack")
+        buffer = ReplayBuffer.load(checkpoint / "buffer.npz")
+        saved = read_json(checkpoint / "state.json")
+        start_epoch, env_steps = int(saved["epoch"]), int(saved["env_steps"])
+        r.dir.truncate_metrics(start_epoch)
+    else:
+        buffer = ReplayBuffer.from_transitions(r.offline, extra_capacity=cfg.total_budget)
+        start_epoch, env_steps = 0, 0
+        r.dir.write_metrics([{"epoch": 0, "env_steps": 0, **{k: v for k, v in offline_eval.items()
+                                                             if not k.startswith("wall_")}}])
+        _save_uncertainty_grid(r.dir, 0, r.task, r.model, model_state)
+    offline_train_s = offline_eval.get("wall_train_s") if r.method.offline_data else None
+    r.dir.record_start(start_epoch, machine_record(), learner_machine, offline_train_s)
+    progress.status(epoch=start_epoch, env_steps=env_steps,
+                    score=f"{r.dir.read_metrics()[-1]['score_mean']:.1f}")
+    return AgentState(learner_state, model_state, buffer), start_epoch, env_steps
+
+
+def make_agent(r: _Run, state: AgentState, progress) -> ActiveAgent:
+    goal_policy = clusters = None
+    if r.cfg.agent.start.rule == "reach":
+        goal_policy, clusters = reach_phase(r.cfg, r.task, r.offline, r.spec, r.runs_root, progress)
+    return ActiveAgent(r.cfg.agent, r.learner, state.learner_state, r.model, state.model_state, state.buffer,
+                       seed=r.cfg.seed, action_low=r.spec.action_low, action_high=r.spec.action_high,
+                       goal_policy=goal_policy, clusters=clusters)
+
+
+def run_epoch(r: _Run, agent: ActiveAgent, collector: Collector, epoch: int, env_steps: int,
+              progress) -> tuple[dict, Transitions, list]:
+    """Phase 3, one epoch: the threshold, collect exactly X, refit (`collect.refit`, the ask/tell
+    agent's path too), evaluate; returns the metrics line, the new transitions and their records."""
+    cfg, t0 = r.cfg, time.time()
+    # Note: the threshold is fitted here, after the epoch's reseed, not at the end of the previous
+    # refit as `ActiveAgent.refit` does: the committed runs drew its sample from this epoch's stream.
+    agent.reseed(cfg.seed, epoch)
+    threshold = agent.fit_threshold()
+
+    progress.phase(f"epoch {epoch}/{cfg.epochs}: collecting", 1)
+    buffer = agent.buffer
+    first_id = int(buffer.episode_ids[: buffer.size].max()) + 1 if buffer.size else 0
+    new, records = collector.collect(cfg.steps_per_epoch, first_episode_id=first_id)
+    progress.advance(1)
+    t_collect = time.time() - t0
+
+    if epoch == 1 and r.method.offline_data:
+        agent.state = dataclasses.replace(agent.state, learner_state=r.learner.begin_finetune(
+            agent.learner_state, cfg.epochs * cfg.learner_steps_per_epoch))
+    plan = RefitPlan(learner_steps=cfg.learner_steps_per_epoch, model_steps=cfg.model_refit_steps,
+                     learner_key=_key(cfg.seed, epoch, _LEARNER_TRAIN),
+                     model_key=_key(cfg.seed, epoch, _MODEL_FIT),
+                     learner_online_fraction=cfg.learner_online_fraction, online_start=len(r.offline),
+                     model_recent_fraction=cfg.refit_recent_fraction, chunk=cfg.train_chunk)
+    agent.state, stats = refit(r.learner, r.model, agent.state, new, plan,
+                               state_uncertainty=agent.mean_state_uncertainty, progress=progress,
+                               label=f"epoch {epoch}/{cfg.epochs}")
+
+    progress.phase(f"epoch {epoch}/{cfg.epochs}: evaluating", 1)
+    episodes = evaluate_episodes(r.task, r.learner, agent.learner_state, cfg.eval_episodes,
+                                 eval_seed(cfg.seed, epoch))
+    line = {
+        "epoch": epoch, "env_steps": env_steps + len(new), **_scores(r.task, episodes),
+        **_collection_summary(new, records),
+        "threshold": threshold,
+        "new_uncertainty_before_refit": stats["new_uncertainty_before"],
+        "new_uncertainty_after_refit": stats["new_uncertainty_after"],
+        "buffer_size": agent.buffer.size,
+        "learner_metrics": stats["learner_metrics"], "model_metrics": stats["model_metrics"],
+        "wall_collect_s": t_collect, "wall_epoch_s": time.time() - t0,
+    }
+    return line, new, records
+
+
+def write_epoch(r: _Run, agent: ActiveAgent, line: dict, new: Transitions, records: list, board) -> None:
+    """Phase 4: the epoch's record (collection summary, metrics line, TensorBoard) and checkpoint."""
+    epoch = line["epoch"]
+    r.dir.save_collected(epoch, new, [rec.to_dict() for rec in records])
+    if hasattr(r.task, "layout"):
+        r.dir.save_positions(epoch, new)
+    _save_uncertainty_grid(r.dir, epoch, r.task, r.model, agent.model_state)
+    r.dir.append_metrics(line)
+    if board is not None:
+        board.log_epoch(line)
+    r.dir.save_checkpoint(epoch, r.learner, agent.learner_state, r.model, agent.model_state, agent.buffer,
+                          {"env_steps": line["env_steps"]})
+
+
 def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = False,
                    progress=None, tensorboard: bool = False) -> list[dict]:
     """Run (or resume) one experiment; returns its metrics lines. With `tensorboard`, epoch
     metrics also go to TensorBoard event files in the run's `tensorboard/` directory."""
     progress = progress or NullProgress()
-    runs_root = Path(runs_root)
-    run = RunDir(run_path_for(runs_root, cfg))
-    if run.config_path.exists():
-        stored = run.read_config()
-        if not resume:
-            raise FileExistsError(f"{run.root} already holds a run; pass --resume to continue it, "
-                                  "or choose another runs directory")
-        current = ExperimentConfig.from_dict(stored)
-        if current != cfg:
-            diff = [k for k in stored if stored[k] != cfg.to_dict().get(k)]
-            raise ValueError(f"{run.config_path} was written by a different config (fields {diff}); "
-                             "resume with the same settings or use another runs directory")
-    run.write_config(cfg.to_dict())
-
-    task = get_task(cfg.task, num_samples=cfg.num_samples, seed=cfg.dataset_seed)
-    learner, model = get_learner(cfg.learner), get_uncertainty_model(cfg.model)
-    method = get_method(cfg.method)
-    offline = task.offline_dataset() if method.offline_data else no_offline_data(task)
-    spec = _spec_for(task, offline)
-    checkpoint = run.latest_checkpoint() if resume else None
-    if method.offline_data:
-        learner_state, offline_eval, model_state, learner_machine = offline_phase(
-            cfg, task, offline, spec, runs_root, progress)
-    else:
-        learner_state, offline_eval, model_state = scratch_phase(cfg, task, spec, checkpoint is None,
-                                                                 progress)
-        learner_machine = None  # no offline phase
-
-    if checkpoint is not None:
-        learner_state = learner.load(checkpoint / "learner.msgpack")
-        model_state = model.load(checkpoint / "model.msgpack")
-        buffer = ReplayBuffer.load(checkpoint / "buffer.npz")
-        state = read_json(checkpoint / "state.json")
-        start_epoch, env_steps = int(state["epoch"]), int(state["env_steps"])
-        run.truncate_metrics(start_epoch)
-    else:
-        buffer = ReplayBuffer.from_transitions(offline, extra_capacity=cfg.total_budget)
-        start_epoch, env_steps = 0, 0
-        run.write_metrics([{"epoch": 0, "env_steps": 0, **{k: v for k, v in offline_eval.items()
-                                                          if not k.startswith("wall_")}}])
-        _save_uncertainty_grid(run, 0, task, model, model_state)
-    offline_train_s = offline_eval.get("wall_train_s") if method.offline_data else None
-    run.record_start(start_epoch, machine_record(), learner_machine, offline_train_s)
-    progress.status(epoch=start_epoch, env_steps=env_steps,
-                    score=f"{run.read_metrics()[-1]['score_mean']:.1f}")
-    if not method.collects:
-        return run.read_metrics()
-
-    goal_policy = clusters = None
-    if cfg.agent.start.rule == "reach":
-        goal_policy, clusters = reach_phase(cfg, task, offline, spec, runs_root, progress)
-    agent = ActiveAgent(cfg.agent, learner, learner_state, model, model_state, buffer, seed=cfg.seed,
-                        action_low=spec.action_low, action_high=spec.action_high,
-                        goal_policy=goal_policy, clusters=clusters)
-    env = task.make_env()
-    collector = Collector(task, env, agent)
+    r = open_run(cfg, runs_root, resume)
+    state, start_epoch, env_steps = start_state(r, resume, progress)
+    if not r.method.collects:
+        return r.dir.read_metrics()
+    agent = make_agent(r, state, progress)
     board = None
     if tensorboard:
         from activerl.experiment.tensorboard import TensorBoardLog
 
-        board = TensorBoardLog(run.root / "tensorboard")
-    total_learner_steps = cfg.epochs * cfg.learner_steps_per_epoch
-    for epoch in range(start_epoch + 1, cfg.epochs + 1):
-        t0 = time.time()
-        agent.reseed(cfg.seed, epoch)
-        agent.set_models(learner_state, model_state)
-        threshold = agent.fit_threshold()
-
-        progress.phase(f"epoch {epoch}/{cfg.epochs}: collecting", 1)
-        first_id = int(buffer.episode_ids[: buffer.size].max()) + 1 if buffer.size else 0
-        new, records = collector.collect(cfg.steps_per_epoch, first_episode_id=first_id)
-        buffer.add(new, mark_recent=True)
-        env_steps += len(new)
-        progress.advance(1)
-        t_collect = time.time() - t0
-
-        if epoch == 1 and method.offline_data:
-            learner_state = learner.begin_finetune(learner_state, total_learner_steps)
-        # The learner's view: "recent" = everything collected so far (rows after the offline data).
-        learner_view = buffer.arrays(recent_start=len(offline), recent_fraction=cfg.learner_online_fraction)
-        progress.phase(f"epoch {epoch}/{cfg.epochs}: training", cfg.learner_steps_per_epoch)
-        learner_state, learner_metrics = _train_in_chunks(
-            learner.train, learner_state, learner_view, cfg.learner_steps_per_epoch,
-            _key(cfg.seed, epoch, _LEARNER_TRAIN), cfg.train_chunk, progress)
-
-        arrays = buffer.arrays()  # "recent" = this epoch's collection, for the model's refit
-        uncertainty_before = float(agent.state_uncertainties(new.observations).mean())
-        progress.phase(f"epoch {epoch}/{cfg.epochs}: refitting {cfg.model}", cfg.model_refit_steps)
-        model_state = _with_recent_fraction(model_state, cfg.refit_recent_fraction)
-        model_state, model_metrics = _train_in_chunks(
-            model.fit, model_state, arrays, cfg.model_refit_steps, _key(cfg.seed, epoch, _MODEL_FIT),
-            cfg.train_chunk, progress)
-        agent.set_models(learner_state, model_state)
-        uncertainty_after = float(agent.state_uncertainties(new.observations).mean())
-
-        progress.phase(f"epoch {epoch}/{cfg.epochs}: evaluating", 1)
-        episodes = evaluate_episodes(task, learner, learner_state, cfg.eval_episodes,
-                                     eval_seed(cfg.seed, epoch))
-        line = {
-            "epoch": epoch, "env_steps": env_steps, **_scores(task, episodes),
-            **_collection_summary(new, records),
-            "threshold": threshold,
-            "new_uncertainty_before_refit": uncertainty_before,
-            "new_uncertainty_after_refit": uncertainty_after,
-            "buffer_size": buffer.size,
-            "learner_metrics": learner_metrics, "model_metrics": model_metrics,
-            "wall_collect_s": t_collect, "wall_epoch_s": time.time() - t0,
-        }
-        run.save_collected(epoch, new, [r.to_dict() for r in records])
-        if hasattr(task, "layout"):
-            run.save_positions(epoch, new)
-        _save_uncertainty_grid(run, epoch, task, model, model_state)
-        run.append_metrics(line)
+        board = TensorBoardLog(r.dir.root / "tensorboard")
+    env = r.task.make_env()
+    try:
+        collector = Collector(r.task, env, agent)
+        for epoch in range(start_epoch + 1, cfg.epochs + 1):
+            line, new, records = run_epoch(r, agent, collector, epoch, env_steps, progress)
+            env_steps = line["env_steps"]
+            write_epoch(r, agent, line, new, records, board)
+            progress.status(epoch=epoch, env_steps=env_steps, score=f"{line['score_mean']:.1f}")
+    finally:
+        env.close()
         if board is not None:
-            board.log_epoch(line)
-        run.save_checkpoint(epoch, learner, learner_state, model, model_state, buffer,
-                            {"env_steps": env_steps})
-        progress.status(epoch=epoch, env_steps=env_steps, score=f"{line['score_mean']:.1f}")
-    env.close()
-    if board is not None:
-        board.close()
-    return run.read_metrics()
+            board.close()
+    return r.dir.read_metrics()
