@@ -51,7 +51,8 @@ def machine_record() -> dict:
         "cpu": cpu_model(),
         "cpu_count": os.cpu_count(),
         # XLA's CPU results depend on how many cores the process may use (taskset): the same seed
-        # and flags give other floats on 1 core than on 2 (RESULTS.md, sessions 38-41).
+        # and flags give other floats on 1 core than on 2 (docs/findings.md, "Core count and CPU
+        # kind"; benchmarks/core_count_determinism.py).
         "cpus_usable": usable_cpus(),
         "platform": platform.platform(),
         "python": platform.python_version(),

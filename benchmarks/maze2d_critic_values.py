@@ -7,8 +7,9 @@ Prints the offline dataset's reward sum, then min-over-critics Q(s, a) at the da
 Q(s, pi(s)) at the policy's, on a seeded sample of the offline transitions, overall and by bands
 of the world x coordinate. On a pruned maze whose data holds no reward the true value of every
 transition is 0, so any level the critic holds there is the critic's own error, and fine-tuning
-must overcome it with the rewards it collects (RESULTS.md, session 16). `--buffer` evaluates on a
-run checkpoint's replay buffer instead (the offline data plus what the run collected):
+must overcome it with the rewards it collects (docs/findings.md, "The offline critic").
+`--buffer` evaluates on a run checkpoint's replay buffer instead (the offline data plus what the run
+collected):
 
     python benchmarks/maze2d_critic_values.py maze2d-large-hard RUN/checkpoint/epoch_016/learner.msgpack \\
         --buffer RUN/checkpoint/epoch_016/buffer.npz --figure docs/figures/critic-values.png

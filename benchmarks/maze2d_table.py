@@ -70,36 +70,37 @@ VARIANTS = {
     # silent): on maze2d-large-hard the presets' active alternates between the goal region and
     # elsewhere epoch by epoch (RESULTS.md). Finetune does not collect by uncertainty: y25k's.
     "y25k-recent0": {"learner_steps_per_epoch": 25_000, "refit_recent_fraction": 0.0},
-    # ... and half of each learner batch drawn from the collected data (tried only at the cpu
-    # protocol's Y in session 2): on large-hard the few thousand rewarding steps collected near
-    # the goal are a tiny share of a uniform batch over the pruned offline data.
+    # ... and half of each learner batch drawn from the collected data (first tried at the cpu
+    # protocol's Y, where finetune ended at -1.7): on large-hard the few thousand rewarding steps
+    # collected near the goal are a tiny share of a uniform batch over the pruned offline data.
     "y25k-online0.5": {"learner_steps_per_epoch": 25_000, "learner_online_fraction": 0.5},
     # ... y25k-noterm with LayerNorm in the critics (as the locomotion table's `ln`): on
     # maze2d-large-hard, whose pruned data holds no reward, the plain offline critic values the
     # data at ~2 at seed 0 (0.09-2.4 over seeds 0-5) where the true value is 0 (large-easy's: 0.05;
-    # RESULTS.md, sessions 16 and 37), a spurious landscape
+    # docs/findings.md, "The offline critic"), a spurious landscape
     # the few rewards collected must overcome. Its offline phase is its own. On large-hard (seeds
     # 0-4) active beat its finetune twin at every seed, but these critics stop the twin learning,
-    # and against plain finetune active is level within the spread (figures: RESULTS.md, session 36).
+    # and against plain finetune active is level within the spread (docs/findings.md, "LayerNorm critics").
     "y25k-noterm-ln": {"learner_steps_per_epoch": 25_000, "agent_overrides": NO_EARLY_STOP,
                        "learner_overrides": {"critic_layer_norm": True}},
     # ... and active stopping as the paper does until a trajectory first earns reward, then
-    # running it to the horizon (termination "uncertainty-until-reward", our extension): noterm
+    # running it to the horizon (extensions.reward_stop "not-after-reward"): noterm
     # learns to stay at the goal but starts 7 trajectories an epoch, too few to find the goal of
     # large-hard, where the paper's stop starts ~86 and passes through. With plain and with
     # LayerNorm critics (the latter shares y25k-noterm-ln's offline phase; its finetune twin is
-    # y25k-noterm-ln's). The plain one did not learn large-hard seed 0 (final -1.1; RESULTS.md, session 18).
+    # y25k-noterm-ln's). The plain one did not learn large-hard seed 0 (final -1.1; docs/findings.md,
+    # "The paper's early stop").
     "y25k-untilreward": {"learner_steps_per_epoch": 25_000,
                          "agent_overrides": {"extensions.reward_stop": "not-after-reward"}},
     "y25k-untilreward-ln": {"learner_steps_per_epoch": 25_000,
                             "agent_overrides": {"extensions.reward_stop": "not-after-reward"},
                             "learner_overrides": {"critic_layer_norm": True}},
     # ... y25k-noterm with the candidates' velocities zeroed before the agent scores and starts
-    # them (AgentConfig.start_at_rest, our diagnostic): on large-hard the starts drawn from rho-hat
+    # them (AgentConfig.extensions.start_at_rest): on large-hard the starts drawn from rho-hat
     # move at the data's speed (median ~4, rho's resets ~0.1), and D+U, random such starts, fails
-    # as A+U does while I+U from rho learns (RESULTS.md, session 20). Does the active choice learn
+    # as A+U does while I+U from rho learns (benchmarks/maze2d_starts.py). Does the active choice learn
     # large-hard from the same candidates at rest? And does D+U (random ones) at rest learn as I+U does?
-    # Neither did (A+U 16.0, D+U -3.4 on seed 2; RESULTS.md, session 21).
+    # Neither did (A+U 16.0, D+U -3.4 on seed 2; benchmarks/RESULTS.md, "Maze2d: other variants").
     "y25k-noterm-rest": {"learner_steps_per_epoch": 25_000,
                          "agent_overrides": {**NO_EARLY_STOP, "extensions.start_at_rest": True}},
     # ... y25k-noterm with the N candidates drawn from rho (N env resets) instead of rho-hat: the
@@ -108,10 +109,11 @@ VARIANTS = {
     "y25k-noterm-rhocand": {"learner_steps_per_epoch": 25_000,
                             "agent_overrides": {**NO_EARLY_STOP, "extensions.candidates": "rho"}},
     # ... y25k-noterm with half the trajectories started from rho instead of the active choice
-    # (AgentConfig.rho_start_fraction, our extension): on large-hard no run whose starts are all
+    # (AgentConfig.extensions.rho_start_fraction): on large-hard no run whose starts are all
     # chosen collected a trajectory that leaves the data's region and then finds the goal, and
     # none scores from the evaluation's starts there; does keeping half of rho's starts fix it?
-    # No (7.3 +- 4.8 over seeds 0-2, as A+U's 7.3; I+U 39.0; RESULTS.md, session 22).
+    # No (7.3 +- 4.8 over seeds 0-2, as A+U's 7.3; I+U 39.0; benchmarks/RESULTS.md,
+    # "Maze2d: other variants").
     "y25k-noterm-rhomix": {"learner_steps_per_epoch": 25_000,
                            "agent_overrides": {**NO_EARLY_STOP, "extensions.rho_start_fraction": 0.5}},
     # ... y25k-noterm with the restricted variant's travel capped at 400 steps instead of 200 (our
@@ -119,15 +121,16 @@ VARIANTS = {
     # targets 0-3 cells away but 13-20% of those 8-11 cells away, whose reached travels took a
     # median 163-178 steps, so the 200-step cap, not only the policy, may end most travels early.
     # More arrived (54%, from 35%), at 33% of the budget, and large-easy seed 0 learned less
-    # (-3.2 against 61.3; RESULTS.md, session 23).
+    # (-3.2 against 61.3; benchmarks/RESULTS.md, "Maze2d: restricted starts").
     "y25k-noterm-reach400": {"learner_steps_per_epoch": 25_000,
                              "agent_overrides": {**NO_EARLY_STOP, "start.reach_max_steps": 400}},
     # ... y25k-noterm with the restricted variant's travel only from a reset that is known
-    # (AgentConfig.travel_only_from_known, our extension): on large-hard 75-78% of rho's resets lie
+    # (AgentConfig.extensions.travel_only_from_known): on large-hard 75-78% of rho's resets lie
     # in the pruned region, which the travel to an offline state walks back out of (restricted
     # -2.1 and -1.1 on seeds 0-1), while rho starts with the uncertainty exploration learn (I+U
     # 35.0 and 36.9); from an unknown reset the exploration begins at once. It learned on one seed
-    # of three (-3.0, 20.7, -2.2), and medium-easy seed 0 less than restricted (RESULTS.md, session 24).
+    # of three (-3.0, 20.7, -2.2), and medium-easy seed 0 less than restricted (benchmarks/RESULTS.md,
+    # "Maze2d: restricted starts").
     "y25k-noterm-gated": {"learner_steps_per_epoch": 25_000,
                           "agent_overrides": {**NO_EARLY_STOP, "extensions.travel_only_from_known": True}},
     # ... y25k-noterm with 300k offline TD3+BC updates instead of the cpu protocol's 100k (the paper:
@@ -136,16 +139,16 @@ VARIANTS = {
     # (benchmarks/learner_quality.py, seeds 0-1) that value peaked at 100k-150k updates (0.54, 0.18)
     # and was lower at 350k (0.20, 0.01). Its offline phase is its own. At seed 0 (level 2.43 at
     # 100k, 0.92 at 300k) neither method learned with it; at seed 3 (0.75, 0.07) finetune learned
-    # late (69.4) and active, which had learned with 100k (106.9), did not (-0.7; RESULTS.md,
-    # sessions 37-41).
+    # late (69.4) and active, which had learned with 100k (106.9), did not (-0.7; docs/findings.md,
+    # "Offline-phase length").
     "y25k-noterm-off300k": {"learner_steps_per_epoch": 25_000, "agent_overrides": NO_EARLY_STOP,
                             "offline_steps": 300_000},
     # ... y25k-noterm with the uncertainty exploration's candidate actions spread over the whole
     # action box (beta = 1.0 in unit space; the paper's grid ends at 0.5, its maze choice 0.3):
     # on large-hard A+R (uniform actions from the active starts) learned where A+U did not. Does
     # the uncertainty choice among wide candidates learn? Not a fix: large-hard 24.2 +- 15.3 over
-    # seeds 0-3 against beta 0.3's 32.2 +- 43.2, and below it on both easy tasks (RESULTS.md,
-    # sessions 25-26).
+    # seeds 0-3 against beta 0.3's 32.2 +- 43.2, and below it on both easy tasks (docs/findings.md,
+    # "Exploration width (beta)").
     "y25k-noterm-beta1": {"learner_steps_per_epoch": 25_000,
                           "agent_overrides": {**NO_EARLY_STOP, "exploration.noise_scale": 1.0}},
 }

@@ -105,9 +105,10 @@ class TerminationConfig:
 
 @dataclasses.dataclass(frozen=True)
 class AgentExtensions:
-    """Our additions to the paper's agent. None improved the results it was built for
-    (docs/findings.md, "Agent extensions"); they stay so the committed runs that used them can be
-    reproduced. The defaults switch every one off."""
+    """Our additions to the paper's agent. None improved the result it was built for
+    (docs/findings.md: "maze2d-large-hard: why the gain does not reproduce", "The paper's early
+    stop", "Restricted starts"); they stay so the committed runs that used them can be reproduced.
+    The defaults switch every one off."""
 
     # "active" / "random" starts: where the candidates come from (CANDIDATE_SOURCES).
     candidates: str = "rho-hat"

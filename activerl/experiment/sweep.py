@@ -6,7 +6,7 @@ A config that makes exactly the run of another finished one (`ExperimentConfig.b
 I+P without the early stop is finetune) is not run again: its directory gets its config and a
 `same_as.json` naming that run, which the report reads in its place. Checked on
 maze2d-large-easy seed 0: I+P+y25k-noterm, run on a later machine, equalled finetune+y25k in every
-figure of every epoch (benchmarks/RESULTS.md, session 19)."""
+figure of every epoch (docs/findings.md, "Runs that are others under a second name")."""
 
 from __future__ import annotations
 

@@ -119,7 +119,7 @@ def _drawn(label: str, patterns: tuple[str, ...]) -> bool:
 
 
 def _cpu_label(machine: dict) -> str:
-    n = machine.get("cpus_usable")  # absent in runs made before session 39
+    n = machine.get("cpus_usable")  # absent in runs made before machine.jsonl recorded it
     return machine["cpu"] if n is None else f"{machine['cpu']} ({n} core{'s' if n != 1 else ''})"
 
 
