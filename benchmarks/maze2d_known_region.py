@@ -2,7 +2,7 @@
 
 Two readings:
 
-- from the committed `collected/epoch_*.json` alone (works on a clean clone): per epoch, the
+- from the committed `summary.npz` alone (works on a clean clone): per epoch, the
   median over trajectories of (candidates' median uncertainty / threshold) and of (candidates'
   max / threshold). A ratio near 1 means the N candidates drawn from rho-hat are no more
   uncertain than the agent's own data, so the active start has nothing left to choose between;
@@ -29,7 +29,6 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_
 import numpy as np  # noqa: E402
 
 from activerl.experiment.run_dir import RunDir  # noqa: E402
-from activerl.files import read_json  # noqa: E402
 
 THRESHOLD_PERCENTILE = 60.0  # AgentConfig.threshold_percentile's default
 SAMPLE = 20_000  # states scored per set (AgentConfig.threshold_sample_size)
@@ -38,23 +37,22 @@ SAMPLE = 20_000  # states scored per set (AgentConfig.threshold_sample_size)
 def candidate_ratios(run_root: Path) -> list[tuple[int, float, float, int]]:
     """Per epoch: (epoch, median candidates-median / threshold, median candidates-max / threshold,
     trajectories), over the trajectories that drew candidates (epochs without one are left out).
-    Reads `collected/epoch_*.json` only."""
+    Reads the trajectory columns of the run's summary.npz only."""
     run = RunDir(run_root)
     run = RunDir(run.same_as() or run.root)  # an alias reads the run it names, as the report does
-    files = sorted((run.root / "collected").glob("epoch_*.json"))
-    if not files:
-        raise FileNotFoundError(f"{run.root / 'collected'}: no epoch_*.json")
+    t = run.load_trajectories()
     rows = []
-    for f in files:
-        record = read_json(f)
-        tr = [t for t in record["trajectories"] if t.get("candidates_median_uncertainty") is not None]
-        if not tr:  # every start from rho this epoch (restricted with travel_only_from_known)
+    for epoch in np.unique(t["epoch"]):
+        # NaN: the start came from rho (every start of a restricted epoch with travel_only_from_known)
+        drew = (t["epoch"] == epoch) & ~np.isnan(t["candidates_median_uncertainty"])
+        if not drew.any():
             continue
-        med = np.median([t["candidates_median_uncertainty"] / t["threshold"] for t in tr])
-        top = np.median([t["candidates_max_uncertainty"] / t["threshold"] for t in tr])
-        rows.append((int(record["epoch"]), float(med), float(top), len(tr)))
+        threshold = t["threshold"][drew].astype(np.float64)
+        med = np.median(t["candidates_median_uncertainty"][drew].astype(np.float64) / threshold)
+        top = np.median(t["candidates_max_uncertainty"][drew].astype(np.float64) / threshold)
+        rows.append((int(epoch), float(med), float(top), int(drew.sum())))
     if not rows:
-        raise ValueError(f"{run.root / 'collected'}: no trajectory has `candidates_median_uncertainty` "
+        raise ValueError(f"{run.summary_path}: no trajectory has `candidates_median_uncertainty` "
                          "(a run from rho?)")
     return rows
 
@@ -96,7 +94,7 @@ def known_shares(task_name: str, model_path: Path, buffer_path: Path | None, fig
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("target", help="a run directory (collected/ reading) or, with --model, a maze2d task name")
+    p.add_argument("target", help="a run directory (reads its summary.npz) or, with --model, a maze2d task")
     p.add_argument("--model", type=Path, help="a representation-model checkpoint (model.msgpack)")
     p.add_argument("--buffer", type=Path, help="the replay buffer whose states set the threshold "
                    "(default: the task's offline data)")

@@ -1,10 +1,10 @@
 """Where a maze2d run's collected trajectories started, and which starts found the reward.
 
-Reads only a run directory's `config.json` and `collected/epoch_*.json` (committed with every
-benchmark run), so it works on a clean clone. For each run it prints how far the starts lay
-from the goal (in maze cells along the corridors), how fast the ball moved at the start,
-how many starts fell in the pruned region and the reward those found, and the reward the
-trajectories collected by start distance: the check of whether a start rule spends its budget
+Reads only a run directory's `config.json` and the trajectory columns of its `summary.npz`
+(committed with every benchmark run), so it works on a clean clone. For each run it prints how
+far the starts lay from the goal (in maze cells along the corridors), how fast the ball moved at
+the start, how many starts fell in the pruned region and the reward those found, and the reward
+the trajectories collected by start distance: the check of whether a start rule spends its budget
 where the reward is. For `restricted` runs (rho starts, then travel) also where the travels
 were sent and how many arrived (exploration begins at the target where a travel arrives).
 
@@ -57,13 +57,12 @@ def start_summary(run_root: Path) -> dict:
     cfg = read_json(run.root / "config.json")
     if not str(cfg["task"]).startswith("maze2d"):
         raise ValueError(f"{run.root / 'config.json'}: task {cfg['task']!r} is not a maze2d task")
-    files = sorted((run.root / "collected").glob("epoch_*.json"))
-    if not files:
-        raise FileNotFoundError(f"{run.root / 'collected'}: no epoch_*.json (a run without collection?)")
-    trajectories = [t for f in files for t in read_json(f)["trajectories"]]
+    trajectories = run.load_trajectories()  # FileNotFoundError for a run without collection
+    if "start_observation" not in trajectories:
+        raise FileNotFoundError(f"{run.summary_path}: no trajectory start observations (no positions kept)")
     task = get_task(cfg["task"])
-    obs = np.array([t["start_observation"] for t in trajectories], np.float64)
-    returns = np.array([t["episode_return"] for t in trajectories], np.float64)
+    obs = trajectories["start_observation"].astype(np.float64)
+    returns = trajectories["episode_return"]
     dist = goal_distance_cells(task.layout, obs[:, :2])
     speed = np.hypot(obs[:, 2], obs[:, 3])
     pruned = np.asarray(task.inside_region(obs.astype(np.float32)), bool)
@@ -73,32 +72,35 @@ def start_summary(run_root: Path) -> dict:
         bins.append({"cells": [lo, hi], "starts": int(m.sum()), "share": float(m.mean()),
                      "rewarded": int((returns[m] > 0).sum()), "reward": float(returns[m].sum())})
     return {"run": str(run.root), "task": cfg["task"], "run_name": run.root.parent.name,
-            "seed": int(cfg["seed"]), "trajectories": len(trajectories),
+            "seed": int(cfg["seed"]), "trajectories": len(returns),
             "median_goal_cells": float(np.median(dist)), "median_start_speed": float(np.median(speed)),
             "pruned_share": float(pruned.mean()), "pruned_reward": float(returns[pruned].sum()),
             "known_reward": float(returns[~pruned].sum()), "rewarded": int((returns > 0).sum()),
             "reward": float(returns.sum()), "bins": bins, "travel": travel_summary(task, trajectories)}
 
 
-def travel_summary(task, trajectories: list[dict]) -> dict | None:
+def travel_summary(task, trajectories: dict[str, np.ndarray]) -> dict | None:
     """Under the "reach" start rule (method `restricted`) the trajectory starts at rho's reset and
     exploration begins where the travel to `travel_target` ended: how far those targets lay from
     the goal, how many lay in the pruned region (the targets are offline states), how many were
     reached (overall and by the corridor distance from the reset to the target), the share of the
     steps spent travelling, the steps explored after it, and why the trajectories ended; and the
     trajectories that did not travel (`travel_only_from_known`: the reset was unknown), their
-    reward and how many of them began in the pruned region. None for the other start rules."""
-    travelled = [t for t in trajectories if t.get("travel_target") is not None]
-    if not travelled:
+    reward and how many of them began in the pruned region. None for the other start rules.
+    `trajectories`: the summary's columns (`RunDir.load_trajectories`)."""
+    if "travel_target" not in trajectories:
         return None
-    stayed = [t for t in trajectories if t.get("travel_target") is None]
-    stayed_starts = np.array([t["start_observation"] for t in stayed], np.float32)
-    start = np.array([t["start_observation"] for t in travelled], np.float64)
-    target = np.array([t["travel_target"] for t in travelled], np.float64)
-    reached = np.array([bool(t["travel_reached"]) for t in travelled])
-    returns = np.array([t["episode_return"] for t in travelled], np.float64)
-    steps = np.array([t["travel_steps"] for t in travelled], np.int64)
-    lengths = np.array([t["length"] for t in travelled], np.int64)
+    travelled = ~np.isnan(trajectories["travel_target"]).all(axis=1)  # NaN rows: no travel
+    if not travelled.any():
+        return None
+    stayed = ~travelled
+    stayed_starts = trajectories["start_observation"][stayed].astype(np.float32)
+    start = trajectories["start_observation"][travelled].astype(np.float64)
+    target = trajectories["travel_target"][travelled].astype(np.float64)
+    reached = trajectories["travel_reached"][travelled] == 1
+    returns = trajectories["episode_return"][travelled]
+    steps = trajectories["travel_steps"][travelled].astype(np.int64)
+    lengths = trajectories["length"][travelled].astype(np.int64)
     far = corridor_cells(task.layout, start[:, :2], target[:, :2])
     bins = []
     for lo, hi in TRAVEL_BINS:
@@ -107,8 +109,8 @@ def travel_summary(task, trajectories: list[dict]) -> dict | None:
         bins.append({"cells": [lo, hi], "travels": int(m.sum()),
                      "reached_share": float(reached[m].mean()) if m.any() else None,
                      "median_reached_steps": float(np.median(steps[arrived])) if arrived.any() else None})
-    reasons = [t.get("stop_reason") for t in travelled]
-    return {"trajectories": len(travelled),
+    reasons = list(trajectories["stop_reason"][travelled])
+    return {"trajectories": int(travelled.sum()),
             "median_goal_cells": float(np.median(goal_distance_cells(task.layout, target[:, :2]))),
             "pruned_share": float(np.mean(task.inside_region(target.astype(np.float32)))),
             "reached_share": float(reached.mean()), "reached_reward": float(returns[reached].sum()),
@@ -116,8 +118,10 @@ def travel_summary(task, trajectories: list[dict]) -> dict | None:
             "budget_share": float(steps.sum() / lengths.sum()),
             "median_explore_steps": float(np.median(lengths - steps)),
             "stop_reasons": {r: reasons.count(r) for r in sorted(set(reasons), key=str)}, "bins": bins,
-            "untravelled": len(stayed), "untravelled_reward": float(sum(t["episode_return"] for t in stayed)),
-            "untravelled_pruned_share": float(np.mean(task.inside_region(stayed_starts))) if stayed else None}
+            "untravelled": int(stayed.sum()),
+            "untravelled_reward": float(sum(trajectories["episode_return"][stayed].tolist())),
+            "untravelled_pruned_share": (float(np.mean(task.inside_region(stayed_starts))) if stayed.any()
+                                         else None)}
 
 
 def format_row(s: dict) -> str:
@@ -144,7 +148,7 @@ def format_travel_row(s: dict) -> str:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("run_dirs", type=Path, nargs="+", help="maze2d run directories with collected/")
+    p.add_argument("run_dirs", type=Path, nargs="+", help="maze2d run directories with a summary.npz")
     p.add_argument("--json", type=Path, help="also write the summaries here")
     args = p.parse_args()
     try:

@@ -108,17 +108,21 @@ def collection_table(by_label: dict) -> str:
 
 
 def _collection_summary(run: RunRecord) -> tuple[float, ...] | None:
-    run_dir, n_epochs = RunDir(run.path), len(run.metrics) - 1
+    """The collection table's cells for one run, from its summary's trajectory columns; None where
+    it kept none for some epoch 1..E (E = its evaluated epochs)."""
+    n_epochs = len(run.metrics) - 1
     try:
-        epochs = [run_dir.load_collection_records(e) for e in range(1, n_epochs + 1)]
+        columns = RunDir(run.path).load_trajectories()
     except FileNotFoundError:
         return None
-    if n_epochs < 1 or not all(epochs):
+    epoch = columns["epoch"]
+    if n_epochs < 1 or not set(range(1, n_epochs + 1)) <= set(epoch.tolist()):
         return None
-    returns = [np.array([t["episode_return"] for t in ep], np.float64) for ep in epochs]
-    lengths = np.concatenate([[t["length"] for t in ep] for ep in epochs])
-    every = np.concatenate(returns)
-    first = next((e + 1 for e, r in enumerate(returns) if (r > 0).any()), np.nan)
+    mine = (epoch >= 1) & (epoch <= n_epochs)  # a summary may run ahead of metrics.jsonl (a kill between)
+    every, epoch = columns["episode_return"][mine], epoch[mine]
+    lengths = columns["length"][mine].astype(np.int64)
+    rewarded = epoch[every > 0]
+    first = float(rewarded.min()) if len(rewarded) else np.nan
     return (len(every) / n_epochs, lengths.mean(), 100 * (every > 0).mean(), every.sum(),
             every.sum() / lengths.sum(), first)
 

@@ -11,8 +11,10 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.colors import LogNorm  # noqa: E402
 
+from activerl.experiment.run_dir import Positions  # noqa: E402
 from activerl.report.maze_plot import (  # noqa: E402
     draw_goal,
     draw_maze,
@@ -20,8 +22,6 @@ from activerl.report.maze_plot import (  # noqa: E402
     draw_region,
     save_figure,
 )
-
-Positions = tuple[np.ndarray, np.ndarray]  # (xy [N, 2], starts [N] bool) of one epoch
 
 
 def subsample(xy: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
@@ -39,13 +39,18 @@ def _base(ax, task, offline_xy: np.ndarray | None, max_points: int) -> None:
 
 
 def draw_collected(ax, epochs: list[Positions], cmap: str = "viridis", starts: bool = True) -> None:
-    """Positions of each epoch's transitions (colour = epoch) and the trajectory starts (red)."""
+    """The path of each epoch's trajectories (colour = epoch) and the trajectory starts (red).
+    A path joins the positions the run's summary kept (each trajectory's start and every k-th
+    step after it, a few hundredths of a maze unit apart), so it reads as the dense trail of
+    every step would."""
     colours = plt.get_cmap(cmap)(np.linspace(0.0, 1.0, max(len(epochs), 1)))
-    for colour, (xy, _) in zip(colours, epochs, strict=False):
-        if len(xy):
-            draw_positions(ax, xy, s=1.5, alpha=0.6, c=[colour])
+    for colour, p in zip(colours, epochs, strict=False):
+        if len(p.xy):
+            paths = np.split(p.xy, np.flatnonzero(p.starts)[1:])
+            ax.add_collection(LineCollection(paths, colors=[colour], linewidths=1.0, alpha=0.6, zorder=5,
+                                             rasterized=True))
     if starts:
-        s = [xy[st] for xy, st in epochs if len(xy)]
+        s = [p.xy[p.starts] for p in epochs if len(p.xy)]
         if s:
             s = np.concatenate(s)
             ax.scatter(s[:, 0], s[:, 1], s=10, c="red", marker="o", edgecolors="none", zorder=7,
@@ -61,7 +66,7 @@ def collected_trajectories_figure(task, offline_xy: np.ndarray, panels: list[tup
     for ax, (title, epochs) in zip(axes[0], panels, strict=True):
         _base(ax, task, offline_xy, max_offline_points)
         draw_collected(ax, epochs)
-        n = sum(len(xy) for xy, _ in epochs)
+        n = sum(p.steps for p in epochs)
         ax.set_title(f"{title}\n{n} collected steps over {len(epochs)} epochs", fontsize=10)
     axes[0][0].legend(loc="lower left", fontsize=7)
     save_figure(fig, path)
@@ -89,7 +94,7 @@ def dataset_evolution_figure(task, offline_xy: np.ndarray, epochs: list[Position
         raise ValueError(f"no epoch of {show} exists; the run has {len(epochs)} epochs")
     fig, axes = plt.subplots(len(show), 4, figsize=(16, 4 * len(show)), squeeze=False)
     for row, e in zip(axes, show, strict=True):
-        before = [xy for xy, _ in epochs[: e - 1]]
+        before = [p.xy for p in epochs[: e - 1]]
         data = np.concatenate([offline_xy, *before]) if before else offline_xy
         _base(row[0], task, data, max_points)
         row[0].set_title(f"epoch {e}: the agent's data", fontsize=10)
@@ -97,11 +102,11 @@ def dataset_evolution_figure(task, offline_xy: np.ndarray, epochs: list[Position
         grid = grids[e - 1] if e - 1 < len(grids) else None
         if grid is not None:
             _draw_grid(row[1], task, *grid)
-        row[1].set_title(f"epoch {e}: state uncertainty (log)" if grid is not None else "no uncertainty grid",
-                         fontsize=10)
+        row[1].set_title(f"epoch {e}: state uncertainty (log)" if grid is not None
+                         else f"epoch {e}: no uncertainty grid kept", fontsize=10)
         _base(row[2], task, None, max_points)
         draw_collected(row[2], [epochs[e - 1]], cmap="autumn")
-        row[2].set_title(f"epoch {e}: collected ({len(epochs[e - 1][0])} steps)", fontsize=10)
+        row[2].set_title(f"epoch {e}: collected ({epochs[e - 1].steps} steps)", fontsize=10)
         _base(row[3], task, None, max_points)
         draw_collected(row[3], epochs[:e], starts=False)
         row[3].set_title(f"epochs 1-{e}: all collected", fontsize=10)

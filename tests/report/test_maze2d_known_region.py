@@ -1,7 +1,6 @@
-import json
-
 import pytest
 
+from activerl.experiment.run_dir import RunDir
 from tests.benchmark_scripts import load_benchmark
 
 
@@ -11,9 +10,8 @@ def known():
 
 
 def _epoch(tmp_path, epoch, trajectories):
-    (tmp_path / "collected").mkdir(exist_ok=True)
-    (tmp_path / "collected" / f"epoch_{epoch:03d}.json").write_text(
-        json.dumps({"epoch": epoch, "trajectories": trajectories}))
+    records = [{"episode_return": 0.0, "length": 5, **t} for t in trajectories]
+    RunDir(tmp_path).record_trajectories(epoch, records)
 
 
 def test_candidate_ratios_are_per_epoch_medians_over_trajectories(known, tmp_path):
@@ -29,5 +27,5 @@ def test_candidate_ratios_are_per_epoch_medians_over_trajectories(known, tmp_pat
 def test_candidate_ratios_refuse_a_run_that_started_from_rho(known, tmp_path):
     _epoch(tmp_path, 1, [{"candidates_median_uncertainty": None, "candidates_max_uncertainty": None,
                           "threshold": 1.0}])
-    with pytest.raises(ValueError, match="collected"):
+    with pytest.raises(ValueError, match="summary.npz"):
         known.candidate_ratios(tmp_path)

@@ -3,6 +3,7 @@ import json
 import numpy as np
 import pytest
 
+from activerl.experiment.run_dir import RunDir
 from activerl.tasks.registry import get_task
 from tests.benchmark_scripts import load_benchmark
 
@@ -29,6 +30,13 @@ def _trajectory(obs, ret):
     return {"start_observation": list(obs), "episode_return": ret, "length": 10}
 
 
+def _record(run, trajectories):
+    """Epoch 1 of a run's summary: the trajectories' columns, and their starts as its positions."""
+    starts = np.array([t["start_observation"] for t in trajectories], np.float32)
+    RunDir(run).record_trajectories(1, trajectories)
+    RunDir(run).record_positions(1, starts[:, :2], np.ones(len(starts), bool), starts)
+
+
 def test_start_summary_bins_starts_and_their_reward(starts, tmp_path):
     task = get_task("maze2d-large-hard")
     layout = task.layout
@@ -37,10 +45,9 @@ def test_start_summary_bins_starts_and_their_reward(starts, tmp_path):
                    if c != layout.goal_cell else 0)
     far = [*layout.cell_to_xy(np.array(far_cell)), 0.0, 0.0]
     run = tmp_path / "maze2d-large-hard" / "td3bc-active" / "seed3"
-    (run / "collected").mkdir(parents=True)
+    run.mkdir(parents=True)
     (run / "config.json").write_text(json.dumps({"task": "maze2d-large-hard", "seed": 3}))
-    trajectories = [_trajectory(at_goal, 7.0), _trajectory(far, 0.0), _trajectory(far, 0.0)]
-    (run / "collected" / "epoch_001.json").write_text(json.dumps({"epoch": 1, "trajectories": trajectories}))
+    _record(run, [_trajectory(at_goal, 7.0), _trajectory(far, 0.0), _trajectory(far, 0.0)])
     s = starts.start_summary(run)
     assert s["trajectories"] == 3 and s["rewarded"] == 1 and s["reward"] == 7.0
     assert s["bins"][0]["starts"] == 1 and s["bins"][0]["reward"] == 7.0
@@ -57,7 +64,7 @@ def test_start_summary_reads_where_restricted_runs_travelled(starts, tmp_path):
     cells = [[*layout.cell_to_xy(np.array(c)), 0.0, 0.0] for c in layout.free_cells]
     known = next(o for o in cells if not task.inside_region(np.array(o, np.float32)))
     run = tmp_path / "maze2d-large-hard" / "td3bc-restricted" / "seed0"
-    (run / "collected").mkdir(parents=True)
+    run.mkdir(parents=True)
     (run / "config.json").write_text(json.dumps({"task": "maze2d-large-hard", "seed": 0}))
     trajectories = [
         {**_trajectory(goal, 5.0), "length": 300, "stop_reason": "horizon",
@@ -67,7 +74,7 @@ def test_start_summary_reads_where_restricted_runs_travelled(starts, tmp_path):
         # travel_only_from_known: a reset that was unknown, explored from where it was
         {**_trajectory(goal, 7.0), "length": 800, "stop_reason": "horizon",
          "travel_target": None, "travel_reached": None, "travel_steps": 0}]
-    (run / "collected" / "epoch_001.json").write_text(json.dumps({"epoch": 1, "trajectories": trajectories}))
+    _record(run, trajectories)
     t = starts.start_summary(run)["travel"]
     assert (t["trajectories"], t["pruned_share"], t["reached_share"]) == (2, 0.5, 0.5)
     assert t["reached_reward"] == 5.0
@@ -99,5 +106,5 @@ def test_corridor_cells_are_symmetric_and_zero_within_a_cell(starts):
 
 def test_start_summary_names_a_run_without_collection(starts, tmp_path):
     (tmp_path / "config.json").write_text(json.dumps({"task": "maze2d-large-hard", "seed": 0}))
-    with pytest.raises(FileNotFoundError, match="collected"):
+    with pytest.raises(FileNotFoundError, match="summary.npz"):
         starts.start_summary(tmp_path)

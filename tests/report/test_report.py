@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from activerl.experiment.run_dir import RunDir
 from activerl.report.build import build_report, machines_line
 from activerl.report.runs import find_runs, group_runs
 from activerl.report.stats import Curve, curve_from_runs, fewer_interactions, iqm, iqm_with_ci, steps_to_reach
@@ -173,11 +174,8 @@ def test_collection_table_summarises_the_trajectory_records(tmp_path):
     d = write_run(tmp_path, task, "active", 0, [0, 50, 10])
     epochs = [[(0.0, 40), (0.0, 60)],  # epoch 1: two trajectories, no reward
               [(12.0, 100), (0.0, 20), (3.0, 30), (0.0, 50)]]  # epoch 2: the first reward
-    (d / "collected").mkdir()
     for e, trajs in enumerate(epochs, start=1):
-        records = [{"episode_return": r, "length": n} for r, n in trajs]
-        path = d / "collected" / f"epoch_{e:03d}.json"
-        path.write_text(json.dumps({"epoch": e, "trajectories": records}))
+        RunDir(d).record_trajectories(e, [{"episode_return": r, "length": n} for r, n in trajs])
     by_label = group_runs(find_runs(tmp_path))[task]
     rows = [line.split(" | ") for line in collection_table(by_label).splitlines()[2:]]
     assert [r[0].strip("| ") for r in rows] == ["active"]
