@@ -121,6 +121,8 @@ def main() -> int:
         if args.delete:
             for path in replaced_files(run):
                 path.unlink()
+            if not any(run.collected_dir.iterdir()):
+                run.collected_dir.rmdir()
     return 0
 
 

@@ -1,6 +1,7 @@
 """benchmarks/runs/ stays clonable as task families are added: the committed files under it hold at
 most RUNS_BUDGET_BYTES in all, and no run directory more than RUN_BUDGET_BYTES (what a committed
-run holds is listed in activerl/experiment/run_dir.py)."""
+run holds is listed in activerl/experiment/run_dir.py). Imports nothing of activerl, so it runs in
+a fraction of a second."""
 
 from __future__ import annotations
 
@@ -8,10 +9,9 @@ import os
 import subprocess
 from pathlib import Path
 
-from activerl.experiment.run_dir import RUN_BUDGET_BYTES
-
 RUNS = Path(__file__).parents[1] / "benchmarks" / "runs"
-RUNS_BUDGET_BYTES = 40_000_000
+RUNS_BUDGET_BYTES = 40_000_000  # all of benchmarks/runs/, for every task family to come
+RUN_BUDGET_BYTES = 100_000  # one run directory (config.json, metrics.jsonl, machine.jsonl, summary.npz)
 
 
 def committed_files(root: Path) -> list[Path]:

@@ -18,8 +18,9 @@
     <runs>/<task>/_offline/model-<name>-<hash>/     offline uncertainty model
 
 summary.npz holds columns (one row per trajectory or per epoch, never one object per
-trajectory), so a run directory stays within RUN_BUDGET_BYTES (a maze2d-large run of 16 epochs
-and 1,600 trajectories takes about 90 KB with its metrics):
+trajectory), so a run directory stays within the 100 KB that tests/test_run_record_budget.py
+allows (the largest committed run, maze2d-large-easy over 16 epochs in 1,601 trajectories,
+holds 93 KB: 28 KB of config and metrics, 65 KB of summary):
 
     trajectories.*   per trajectory, every task: epoch, episode_return, length, stop_reason,
                      threshold, candidates_max/median_uncertainty (NaN: the start came from rho),
@@ -84,7 +85,6 @@ OFFLINE_MACHINE_FILE = "machine.json"  # beside a cached offline learner: what t
 # --- The compact record ---
 SUMMARY_FILE = "summary.npz"
 SUMMARY_FORMAT = 1  # bump when summary.npz's layout changes; a reader names the file it cannot read
-RUN_BUDGET_BYTES = 100_000  # the most one committed run directory may hold (tests/test_run_record_budget.py)
 # Positions kept per epoch, about: each trajectory's start and every k-th step after it, k =
 # ceil(steps / MAX_POSITIONS) (every 8th at 5,000 steps an epoch, under half a maze unit apart:
 # the figures draw the path through them, which follows the trajectory at their scale).

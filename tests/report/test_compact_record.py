@@ -14,12 +14,12 @@ from activerl.experiment.run_dir import (
     GRID_LEVELS,
     MAX_POSITIONS,
     POSITION_QUANTUM,
-    RUN_BUDGET_BYTES,
     RunDir,
     decode_positions,
     encode_positions,
     run_path_for,
 )
+from tests.test_run_record_budget import RUN_BUDGET_BYTES
 
 REPO = Path(__file__).parents[2]
 COMMITTED = ("config.json", "metrics.jsonl", "machine.jsonl", "summary.npz")
