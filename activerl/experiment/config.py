@@ -23,7 +23,12 @@ VARIANT_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._=-]*")
 # Fields added to a nested config after offline phases had been cached under hashes of it:
 # (class name, field). `key_dict` leaves such a field out while it holds its default, so every
 # config that existed before the field keeps its cache key (its offline phase is still found).
-FIELDS_ADDED_LATER = frozenset({("TD3BCConfig", "bc_weight"), ("TD3BCConfig", "critic_layer_norm")})
+FIELDS_ADDED_LATER = frozenset({
+    ("TD3BCConfig", "bc_weight"), ("TD3BCConfig", "critic_layer_norm"),
+    # issue 45 (parity with d3rlpy): the initial weights, and IQL's log-std form and update order
+    *((cls, "network_init") for cls in ("TD3BCConfig", "IQLConfig", "CQLConfig", "BCConfig", "SACConfig")),
+    ("IQLConfig", "log_std_sigmoid"), ("IQLConfig", "q_target_after_value_step"),
+})
 
 
 def key_dict(value):

@@ -30,6 +30,7 @@ from activerl.learners.networks import (
     DeterministicActor,
     GaussianActor,
     PolicyOutput,
+    check_network_init,
     prepare_batch,
     standardise,
 )
@@ -54,9 +55,13 @@ class BCConfig:
     hidden_dims: tuple[int, ...] = (256, 256)
     # standardise observations with the offline statistics
     normalize_obs: bool = True
+    # initial weights (networks.NETWORK_INITS): "flax" (lecun-normal, zero biases) or "pytorch"
+    # (uniform +-1/sqrt(fan_in), as d3rlpy and the reference codes' torch ports; issue 45)
+    network_init: str = "flax"
 
     def __post_init__(self):
         check_config(self, positive=("lr", "batch_size"))
+        check_network_init(self)
         if self.exploration_noise < 0:
             raise ValueError(f"Expect `BCConfig.exploration_noise` >= 0, actually: {self.exploration_noise}")
 
@@ -71,8 +76,9 @@ class BCState(flax.struct.PyTreeNode):
 
 def _actor(config: BCConfig, spec: DataSpec):
     if config.stochastic:
-        return GaussianActor(config.hidden_dims, spec.act_dim, config.log_std_min, config.log_std_max)
-    return DeterministicActor(config.hidden_dims, spec.act_dim)
+        return GaussianActor(config.hidden_dims, spec.act_dim, config.log_std_min, config.log_std_max,
+                             config.network_init)
+    return DeterministicActor(config.hidden_dims, spec.act_dim, config.network_init)
 
 
 @functools.partial(jax.jit, static_argnames=("spec", "config"))

@@ -42,6 +42,7 @@ from activerl.learners import checkpoint
 from activerl.learners.acting import make_acting
 from activerl.learners.networks import (
     PolicyOutput,
+    check_network_init,
     prepare_batch,
     soft_update,
     standardise,
@@ -84,10 +85,14 @@ class CQLConfig:
     batch_size: int = 256
     # standardise observations with the offline statistics
     normalize_obs: bool = True
+    # initial weights (networks.NETWORK_INITS): "flax" (lecun-normal, zero biases) or "pytorch"
+    # (uniform +-1/sqrt(fan_in), as d3rlpy and the reference codes' torch ports; issue 45)
+    network_init: str = "flax"
 
     def __post_init__(self):
         check_config(self, positive=("cql_n_actions", "cql_temperature", "cql_alpha_lr", "actor_lr",
                                      "critic_lr", "entropy_lr", "batch_size"), unit=("discount", "tau"))
+        check_network_init(self)
         if self.cql_alpha < 0:
             raise ValueError(f"Expect `CQLConfig.cql_alpha` >= 0, actually: {self.cql_alpha}")
 

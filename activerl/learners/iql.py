@@ -9,7 +9,11 @@ ICLR 2022, https://arxiv.org/abs/2110.06169. Reference code: https://github.com/
 
 IQL fine-tunes online with this same update (the IQL paper), so `begin_finetune` changes
 nothing. One `update` is one value, one actor and one critic step, in the reference code's order
-(the actor and the critic use the freshly updated V), then one soft target update.
+(the actor and the critic use the freshly updated V), then one soft target update. With
+`q_target_after_value_step=False` the critic's target uses V before this step (d3rlpy 2.8, whose
+one optimiser steps Q and V together); with `log_std_sigmoid` the log-std is d3rlpy's
+min + sigmoid(p) (max - min). With both (and `network_init="pytorch"`) an update equals d3rlpy's
+IQL update from the same weights (tests/learners/test_d3rlpy_parity.py).
 Rewards enter as r * reward_scale + reward_shift: `IQLConfig.for_domain("antmaze")` gives
 the paper's r - 1; for locomotion the paper scales by 1000 / (max - min episode return of
 the dataset), which the caller computes and passes as `reward_scale`.
@@ -40,6 +44,7 @@ from activerl.learners.networks import (
     GaussianActor,
     PolicyOutput,
     ValueNet,
+    check_network_init,
     prepare_batch,
     soft_update,
     standardise,
@@ -72,6 +77,12 @@ class IQLConfig:
     # bounds of the policy's state-independent log-std
     log_std_min: float = -5.0
     log_std_max: float = 2.0
+    # log_std = min + sigmoid(p) (max - min) (d3rlpy's parametrisation, starting at -1.5) instead
+    # of the reference code's clip(p, min, max) (starting at 0); issue 45
+    log_std_sigmoid: bool = False
+    # the critic's target uses V after this update's value step (the reference code's order);
+    # False: V before it, Q and V stepped from the same state (d3rlpy 2.8's order); issue 45
+    q_target_after_value_step: bool = True
     # --- TD learning ---
     discount: float = 0.99
     # Polyak factor of the target critic
@@ -84,10 +95,14 @@ class IQLConfig:
     batch_size: int = 256
     # standardise observations with the offline statistics
     normalize_obs: bool = True
+    # initial weights (networks.NETWORK_INITS): "flax" (lecun-normal, zero biases) or "pytorch"
+    # (uniform +-1/sqrt(fan_in), as d3rlpy and the reference codes' torch ports; issue 45)
+    network_init: str = "flax"
 
     def __post_init__(self):
         check_config(self, positive=("temperature", "max_weight", "batch_size", "actor_lr", "critic_lr",
                                      "value_lr"), unit=("expectile", "discount", "tau"))
+        check_network_init(self)
         if self.actor_lr_cosine_steps < 0:
             raise ValueError(f"Expect `IQLConfig.actor_lr_cosine_steps` >= 0, actually: "
                              f"{self.actor_lr_cosine_steps}")
@@ -114,15 +129,16 @@ class IQLState(flax.struct.PyTreeNode):
 
 
 def _actor(config: IQLConfig, spec: DataSpec) -> GaussianActor:
-    return GaussianActor(config.hidden_dims, spec.act_dim, config.log_std_min, config.log_std_max)
+    return GaussianActor(config.hidden_dims, spec.act_dim, config.log_std_min, config.log_std_max,
+                         config.network_init, config.log_std_sigmoid)
 
 
 def _critic(config: IQLConfig) -> CriticEnsemble:
-    return CriticEnsemble(config.hidden_dims, n=2)
+    return CriticEnsemble(config.hidden_dims, n=2, init_scheme=config.network_init)
 
 
 def _value(config: IQLConfig) -> ValueNet:
-    return ValueNet(config.hidden_dims)
+    return ValueNet(config.hidden_dims, config.network_init)
 
 
 def _actor_tx(config: IQLConfig) -> optax.GradientTransformation:
@@ -183,10 +199,12 @@ def critic_loss(params, state: IQLState, batch: Batch) -> tuple[jax.Array, dict]
 @jax.jit
 def update(state: IQLState, batch: Batch, key: jax.Array) -> tuple[IQLState, dict]:
     """One value, one actor and one critic step, then the target update (`key` is unused:
-    IQL's update is deterministic given the batch)."""
+    IQL's update is deterministic given the batch). With `q_target_after_value_step=False` the
+    critic's loss is taken on the state before the value step (d3rlpy's order)."""
     del key
     cfg = state.config
     batch = prepare_batch(state.spec, batch, cfg.normalize_obs)
+    before = state
 
     # --- Update value ---
     (_, value_info), grads = jax.value_and_grad(value_loss, has_aux=True)(state.value, state, batch)
@@ -198,7 +216,8 @@ def update(state: IQLState, batch: Batch, key: jax.Array) -> tuple[IQLState, dic
     actor, actor_opt = adam_step(_actor_tx(cfg), state.actor, state.actor_opt, grads)
 
     # --- Update critic and target ---
-    (_, critic_info), grads = jax.value_and_grad(critic_loss, has_aux=True)(state.critic, state, batch)
+    critic_state = state if cfg.q_target_after_value_step else before
+    (_, critic_info), grads = jax.value_and_grad(critic_loss, has_aux=True)(state.critic, critic_state, batch)
     critic, critic_opt = adam_step(optax.adam(cfg.critic_lr), state.critic, state.critic_opt, grads)
     state = state.replace(actor=actor, actor_opt=actor_opt, critic=critic, critic_opt=critic_opt,
                           target_critic=soft_update(state.target_critic, critic, cfg.tau),

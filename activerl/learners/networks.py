@@ -43,6 +43,33 @@ def env_actions(spec: DataSpec, unit: jax.Array) -> jax.Array:
 
 # --- Building blocks ---
 
+# The initial weights of every Dense layer, by the name a learner config's `network_init` holds.
+# "flax": Flax's default, lecun-normal kernels and zero biases. "pytorch": torch.nn.Linear's
+# default, kernels and biases uniform in +-1/sqrt(fan_in) (kaiming_uniform with a = sqrt(5)), which
+# d3rlpy, CORL and the TD3+BC and IQL reference codes' PyTorch ports start from.
+NETWORK_INITS = ("flax", "pytorch")
+
+
+def check_network_init(config) -> None:
+    """Fail early, naming the config, when its `network_init` is not one of NETWORK_INITS."""
+    if config.network_init not in NETWORK_INITS:
+        raise ValueError(f"Expect `{type(config).__name__}.network_init` in {NETWORK_INITS}, "
+                         f"actually: {config.network_init!r}")
+
+
+def dense(features: int, fan_in: int, init: str) -> nn.Dense:
+    """A Dense layer of `features` outputs on `fan_in` inputs, initialised as `init` names."""
+    if init == "flax":
+        return nn.Dense(features)
+    if init != "pytorch":
+        raise ValueError(f"Expect a network init in {NETWORK_INITS}, actually: {init!r}")
+    bound = fan_in ** -0.5
+
+    def uniform(key, shape, dtype=jnp.float32):
+        return jax.random.uniform(key, shape, dtype, -bound, bound)
+
+    return nn.Dense(features, kernel_init=uniform, bias_init=uniform)
+
 
 class MLP(nn.Module):
     hidden_dims: Sequence[int]
@@ -50,13 +77,15 @@ class MLP(nn.Module):
     # LayerNorm after each hidden Dense, before the ReLU (as RLPD's and ReBRAC's critics): it
     # bounds the features, and so how far the critic can extrapolate to unseen actions
     layer_norm: bool = False
+    # initial weights, one of NETWORK_INITS
+    init_scheme: str = "flax"
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         for h in self.hidden_dims:
-            x = nn.Dense(h)(x)
+            x = dense(h, x.shape[-1], self.init_scheme)(x)
             x = nn.relu(nn.LayerNorm()(x) if self.layer_norm else x)
-        return nn.Dense(self.out_dim)(x)
+        return dense(self.out_dim, x.shape[-1], self.init_scheme)(x)
 
 
 class Critic(nn.Module):
@@ -64,20 +93,23 @@ class Critic(nn.Module):
 
     hidden_dims: Sequence[int]
     layer_norm: bool = False
+    init_scheme: str = "flax"
 
     @nn.compact
     def __call__(self, obs: jax.Array, actions: jax.Array) -> jax.Array:
-        return MLP(self.hidden_dims, 1, self.layer_norm)(jnp.concatenate([obs, actions], -1))[..., 0]
+        x = jnp.concatenate([obs, actions], -1)
+        return MLP(self.hidden_dims, 1, self.layer_norm, self.init_scheme)(x)[..., 0]
 
 
 class ValueNet(nn.Module):
     """V(s) -> [...]."""
 
     hidden_dims: Sequence[int]
+    init_scheme: str = "flax"
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
-        return MLP(self.hidden_dims, 1)(obs)[..., 0]
+        return MLP(self.hidden_dims, 1, init_scheme=self.init_scheme)(obs)[..., 0]
 
 
 class CriticEnsemble(nn.Module):
@@ -86,12 +118,13 @@ class CriticEnsemble(nn.Module):
     hidden_dims: Sequence[int]
     n: int = 2
     layer_norm: bool = False
+    init_scheme: str = "flax"
 
     @nn.compact
     def __call__(self, obs: jax.Array, actions: jax.Array) -> jax.Array:
         members = nn.vmap(Critic, variable_axes={"params": 0}, split_rngs={"params": True},
                           in_axes=None, out_axes=0, axis_size=self.n)
-        return members(self.hidden_dims, self.layer_norm)(obs, actions)  # [E, ...]
+        return members(self.hidden_dims, self.layer_norm, self.init_scheme)(obs, actions)  # [E, ...]
 
 
 # --- Policy heads ---
@@ -147,25 +180,35 @@ class DeterministicActor(nn.Module):
 
     hidden_dims: Sequence[int]
     act_dim: int
+    init_scheme: str = "flax"
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> PolicyOutput:
-        return PolicyOutput(jnp.tanh(MLP(self.hidden_dims, self.act_dim)(obs)))
+        return PolicyOutput(jnp.tanh(MLP(self.hidden_dims, self.act_dim, init_scheme=self.init_scheme)(obs)))
 
 
 class GaussianActor(nn.Module):
-    """N(tanh(MLP(s)), exp(log_std)) with a state-independent log-std (IQL, Gaussian BC)."""
+    """N(tanh(MLP(s)), exp(log_std)) with a state-independent log-std (IQL, Gaussian BC).
+
+    The log-std parameter p (initially 0) gives log_std = clip(p, min, max) (the IQL reference
+    code's; log_std starts at 0), or with `log_std_sigmoid` min + sigmoid(p) (max - min)
+    (d3rlpy's `use_std_parameter`; log_std starts at the middle, -1.5 for [-5, 2])."""
 
     hidden_dims: Sequence[int]
     act_dim: int
     log_std_min: float
     log_std_max: float
+    init_scheme: str = "flax"
+    log_std_sigmoid: bool = False
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> PolicyOutput:
-        mean = jnp.tanh(MLP(self.hidden_dims, self.act_dim)(obs))
-        log_std = self.param("log_std", nn.initializers.zeros, (self.act_dim,))
-        return PolicyOutput(mean, jnp.clip(log_std, self.log_std_min, self.log_std_max))
+        mean = jnp.tanh(MLP(self.hidden_dims, self.act_dim, init_scheme=self.init_scheme)(obs))
+        p = self.param("log_std", nn.initializers.zeros, (self.act_dim,))
+        if self.log_std_sigmoid:
+            span = self.log_std_max - self.log_std_min
+            return PolicyOutput(mean, self.log_std_min + jax.nn.sigmoid(p) * span)
+        return PolicyOutput(mean, jnp.clip(p, self.log_std_min, self.log_std_max))
 
 
 class TanhGaussianActor(nn.Module):
@@ -175,10 +218,11 @@ class TanhGaussianActor(nn.Module):
     act_dim: int
     log_std_min: float
     log_std_max: float
+    init_scheme: str = "flax"
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> PolicyOutput:
-        out = MLP(self.hidden_dims, 2 * self.act_dim)(obs)
+        out = MLP(self.hidden_dims, 2 * self.act_dim, init_scheme=self.init_scheme)(obs)
         mean, log_std = jnp.split(out, 2, -1)
         return PolicyOutput(mean, jnp.clip(log_std, self.log_std_min, self.log_std_max), squash=True)
 

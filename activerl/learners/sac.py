@@ -38,6 +38,7 @@ from activerl.learners.networks import (
     CriticEnsemble,
     PolicyOutput,
     TanhGaussianActor,
+    check_network_init,
     prepare_batch,
     soft_update,
     standardise,
@@ -68,10 +69,14 @@ class SACConfig:
     batch_size: int = 256
     # standardise observations with the statistics in the DataSpec (off: online SAC has none)
     normalize_obs: bool = False
+    # initial weights (networks.NETWORK_INITS): "flax" (lecun-normal, zero biases) or "pytorch"
+    # (uniform +-1/sqrt(fan_in), as d3rlpy and the reference codes' torch ports; issue 45)
+    network_init: str = "flax"
 
     def __post_init__(self):
         check_config(self, positive=("actor_lr", "critic_lr", "entropy_lr", "initial_alpha", "batch_size"),
                      unit=("discount", "tau"))
+        check_network_init(self)
         if not self.log_std_min < self.log_std_max:
             raise ValueError(f"Expect `SACConfig.log_std_min` < `log_std_max`, actually: "
                              f"{self.log_std_min} >= {self.log_std_max}")
@@ -91,13 +96,15 @@ class SACState(flax.struct.PyTreeNode):
 
 
 def actor_network(config, spec: DataSpec) -> TanhGaussianActor:
-    """SAC's actor for any config with `hidden_dims`, `log_std_min` and `log_std_max` (CQL's too)."""
-    return TanhGaussianActor(config.hidden_dims, spec.act_dim, config.log_std_min, config.log_std_max)
+    """SAC's actor for any config with `hidden_dims`, `log_std_min`, `log_std_max` and
+    `network_init` (CQL's too)."""
+    return TanhGaussianActor(config.hidden_dims, spec.act_dim, config.log_std_min, config.log_std_max,
+                             config.network_init)
 
 
 def critic_network(config) -> CriticEnsemble:
-    """SAC's twin critics for any config with `hidden_dims` (CQL's too)."""
-    return CriticEnsemble(config.hidden_dims, n=2)
+    """SAC's twin critics for any config with `hidden_dims` and `network_init` (CQL's too)."""
+    return CriticEnsemble(config.hidden_dims, n=2, init_scheme=config.network_init)
 
 
 def target_entropy(config: SACConfig, spec: DataSpec) -> float:

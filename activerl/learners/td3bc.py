@@ -22,6 +22,9 @@ exponentially and smoothly by that factor (5) over the fine-tuning updates.
 Note: the paper's reference code computed this decay as exp((1 / n * E) * log 5), an
 operator-precedence error that reaches the cap after ~1,250 updates; `bc_alpha` is the intended
 formula and is tested at its endpoints.
+Note: an update equals d3rlpy 2.8's TD3PlusBC update from the same weights, batch and smoothing
+noise (tests/learners/test_d3rlpy_parity.py); the initial weights differ unless
+`network_init="pytorch"` (issue 45).
 Note: observations are standardised with the offline statistics in `spec`, also while
 fine-tuning on a growing buffer (the reference code refit them on the new data, a bug).
 """
@@ -44,6 +47,7 @@ from activerl.learners.networks import (
     CriticEnsemble,
     DeterministicActor,
     PolicyOutput,
+    check_network_init,
     prepare_batch,
     soft_update,
     standardise,
@@ -85,11 +89,15 @@ class TD3BCConfig:
     batch_size: int = 256
     # standardise observations with the offline statistics (TD3+BC's state normalisation)
     normalize_obs: bool = True
+    # initial weights (networks.NETWORK_INITS): "flax" (lecun-normal, zero biases) or "pytorch"
+    # (uniform +-1/sqrt(fan_in), as d3rlpy and the reference codes' torch ports; issue 45)
+    network_init: str = "flax"
 
     def __post_init__(self):
         check_config(self, positive=("policy_freq", "batch_size", "actor_lr", "critic_lr",
                                      "finetune_alpha_factor"),
                      unit=("discount", "tau"))
+        check_network_init(self)
         for name in ("alpha", "bc_weight", "policy_noise", "noise_clip", "exploration_noise"):
             if getattr(self, name) < 0:
                 raise ValueError(f"Expect `TD3BCConfig.{name}` >= 0, actually: {getattr(self, name)}")
@@ -110,11 +118,12 @@ class TD3BCState(flax.struct.PyTreeNode):
 
 
 def _actor(config: TD3BCConfig, spec: DataSpec) -> DeterministicActor:
-    return DeterministicActor(config.hidden_dims, spec.act_dim)
+    return DeterministicActor(config.hidden_dims, spec.act_dim, config.network_init)
 
 
 def _critic(config: TD3BCConfig) -> CriticEnsemble:
-    return CriticEnsemble(config.hidden_dims, n=2, layer_norm=config.critic_layer_norm)
+    return CriticEnsemble(config.hidden_dims, n=2, layer_norm=config.critic_layer_norm,
+                          init_scheme=config.network_init)
 
 
 @functools.partial(jax.jit, static_argnames=("spec", "config"))
