@@ -21,7 +21,9 @@ Options that change one side or the other:
 - `--ours-scaler`: d3rlpy standardises with our statistics instead of fitting its own.
 
 Each side of each seed is its own resumable run under `--out` (default
-benchmarks/runs/learner_parity/<task>/<learner>[+variant]/seed<k>/{ours,d3rlpy}/): a checkpoint
+benchmarks/runs/learner_parity/<task>/<learner>[+variant]/seed<k>/{ours,d3rlpy}/; a d3rlpy side
+is named without the `--set` fields d3rlpy does not read, OURS_ONLY_FIELDS, so e.g. the default
+and the `network_init=pytorch` runs share theirs): a checkpoint
 after every `--chunk` updates (under `checkpoint/`, not committed: ours resumes exactly; d3rlpy
 restores its modules, optimisers and the NumPy / torch RNG states), `chunks.json` (per chunk:
 the side's mean training losses, plus mean Q(s, a) over both critics and the BC error
@@ -93,6 +95,16 @@ def learner_config(name: str, overrides: list[str]):
             raise SystemExit(f"--set {item!r}: expect FIELD=VALUE with FIELD one of {sorted(fields)}")
         values[key] = parse_value(text, getattr(cls(), key))
     return cls(**values)
+
+
+# Fields of our configs that d3rlpy's counterpart does not read: runs differing only in them share
+# their d3rlpy side (unless d3rlpy starts from our initial weights, `--same-init`).
+OURS_ONLY_FIELDS = frozenset({"network_init", "log_std_sigmoid", "q_target_after_value_step"})
+
+
+def d3rlpy_variant_name(name: str, overrides: list[str], same_init: bool, ours_scaler: bool) -> str:
+    kept = overrides if same_init else [o for o in overrides if o.partition("=")[0] not in OURS_ONLY_FIELDS]
+    return variant_name(name, kept, same_init, ours_scaler)
 
 
 def variant_name(name: str, overrides: list[str], same_init: bool, ours_scaler: bool) -> str:
@@ -168,17 +180,32 @@ def train_ours(name, config, data, spec, seed, args, side_dir: Path, probe) -> o
     return defn, state
 
 
-def train_d3rlpy(name, config, data, spec, seed, args, side_dir: Path, probe, init_state) -> object:
+def peer_buffer(data: Transitions, cache: dict):
+    """The task's d3rlpy ReplayBuffer, built once (2M rows take about a minute in Python)."""
+    from activerl.learners import d3rlpy_peer as peer
+
+    if "buffer" not in cache:
+        start = time.perf_counter()
+        cache["buffer"] = peer.replay_buffer(data)
+        print(f"  d3rlpy ReplayBuffer of {len(data):,} transitions: {time.perf_counter() - start:.0f}s",
+              flush=True)
+    return cache["buffer"]
+
+
+def train_d3rlpy(name, config, data, spec, seed, args, side_dir: Path, probe, init_state, cache) -> object:
     import d3rlpy
     import torch
 
     from activerl.learners import d3rlpy_peer as peer
 
     torch.set_num_threads(args.torch_threads)
-    buffer = peer.replay_buffer(data)
+    buffer = peer_buffer(data, cache)
     algo = peer.make_algo(name, config, spec, fit_scaler=not args.ours_scaler)
     if not args.ours_scaler and config.normalize_obs:
-        peer.fit_scalers(algo, buffer)
+        if "scaler" not in cache:  # d3rlpy's fit loops over every transition in Python: once
+            peer.fit_scalers(algo, buffer)
+            cache["scaler"] = algo.config.observation_scaler
+        algo.config.observation_scaler = cache["scaler"]
     if args.same_init:
         peer.copy_to_d3rlpy(init_state, algo)
     scaler = algo.config.observation_scaler
@@ -226,11 +253,11 @@ def train_d3rlpy(name, config, data, spec, seed, args, side_dir: Path, probe, in
     return algo
 
 
-def run_seed(task, task_name, name, config, seed, args, data, spec, probe, run_dir: Path) -> dict:
+def run_seed(task, task_name, name, config, seed, args, data, spec, probe, run_dirs: dict, cache) -> dict:
     results = {}
     init_state = get_learner(name).init(jax.random.split(jax.random.PRNGKey(seed), 2)[0], spec, config)
     for side in ("ours", "d3rlpy"):
-        side_dir = run_dir / f"seed{seed}" / side
+        side_dir = run_dirs[side] / f"seed{seed}" / side
         result_path = side_dir / f"result-{args.steps}.json"
         if result_path.is_file():
             results[side] = read_json(result_path)
@@ -240,30 +267,34 @@ def run_seed(task, task_name, name, config, seed, args, data, spec, probe, run_d
         else:
             from activerl.learners import d3rlpy_peer as peer
 
-            algo = train_d3rlpy(name, config, data, spec, seed, args, side_dir, probe, init_state)
+            algo = train_d3rlpy(name, config, data, spec, seed, args, side_dir, probe, init_state, cache)
             defn, state = peer.peer_actor(algo, spec, f"d3rlpy-{name}")
+        start = time.perf_counter()
         returns = evaluate(task, defn, state, args.episodes, seed=1000 + seed)
+        eval_seconds = time.perf_counter() - start
         result = {"task": task_name, "learner": name, "side": side, "seed": seed, "steps": args.steps,
                   "episodes": args.episodes, "config": dataclasses.asdict(config),
                   "same_init": args.same_init, "ours_scaler": args.ours_scaler,
                   "transitions": len(data), "return_mean": float(returns.mean()),
                   "score": float(task.normalized_score(returns, reference="d4rl").mean()),
                   "score_ours_ref": float(task.normalized_score(returns).mean()),
-                  "train_seconds": read_json(side_dir / "progress.json")["train_seconds"]}
+                  "train_seconds": read_json(side_dir / "progress.json")["train_seconds"],
+                  "eval_seconds": eval_seconds}
         atomic_write_json(result_path, result)
-        print(f"  {side} {name} seed{seed}: score {result['score']:.1f} (D4RL scale)", flush=True)
+        print(f"  {side} {name} seed{seed}: score {result['score']:.1f} (D4RL scale), "
+              f"evaluation {eval_seconds:.0f}s", flush=True)
         results[side] = result
     return results
 
 
-def metrics_table(run_dir: Path, seeds: list[int]) -> list[str]:
+def metrics_table(run_dirs: dict, seeds: list[int]) -> list[str]:
     """Per chunk, the seed mean of each metric, ours / d3rlpy."""
     names = ("critic/loss", "probe/q", "probe/bc_error")
     per_side = {}
     for side in ("ours", "d3rlpy"):
         rows: dict[int, list[dict]] = {}
         for s in seeds:
-            path = run_dir / f"seed{s}" / side / "chunks.json"
+            path = run_dirs[side] / f"seed{s}" / side / "chunks.json"
             for c in read_json(path) if path.is_file() else []:
                 rows.setdefault(c["steps"], []).append(c)
         per_side[side] = rows
@@ -310,20 +341,24 @@ def main() -> None:
         spec = DataSpec.from_transitions(data)
         rows = probe_rows(data)
         probe = (data.observations[rows], data.actions[rows])
+        cache: dict = {}  # the task's d3rlpy buffer and fitted scaler, shared by its runs
         for name in args.learners:
             config = learner_config(name, args.overrides)
             variant = variant_name(name, args.overrides, args.same_init, args.ours_scaler)
             run_dir = args.out / task_name / variant
+            run_dirs = {"ours": run_dir, "d3rlpy": args.out / task_name / d3rlpy_variant_name(
+                name, args.overrides, args.same_init, args.ours_scaler)}
             scores = {"ours": [], "d3rlpy": []}
             for seed in args.seeds:
-                print(f"{task_name} {name} seed{seed} ({run_dir})", flush=True)
-                res = run_seed(task, task_name, name, config, seed, args, data, spec, probe, run_dir)
+                print(f"{task_name} {name} seed{seed} (ours: {run_dirs['ours']}, "
+                      f"d3rlpy: {run_dirs['d3rlpy']})", flush=True)
+                res = run_seed(task, task_name, name, config, seed, args, data, spec, probe, run_dirs, cache)
                 for side in scores:
                     scores[side].append(res[side]["score"])
             o, d = np.array(scores["ours"]), np.array(scores["d3rlpy"])
             summary.append((f"PARITY {task_name} {run_dir.name} ours {o.mean():.1f} +- {o.std():.1f} "
                             f"d3rlpy {d.mean():.1f} +- {d.std():.1f} seeds {len(o)}",
-                            metrics_table(run_dir, args.seeds)))
+                            metrics_table(run_dirs, args.seeds)))
     print()
     for line, _ in summary:
         print(line)

@@ -162,6 +162,18 @@ def test_bc_update_matches_d3rlpy():
     assert_same_networks(algo, state)
 
 
+def test_d3rlpy_optimisers_are_our_adam():
+    """optax.adam(lr): betas (0.9, 0.999), eps 1e-8, no weight decay; d3rlpy's AdamFactory too."""
+    for name, cfg in (("td3bc", td3bc.TD3BCConfig()), ("iql", iql.IQLConfig()), ("bc", bc.BCConfig())):
+        groups = d3rlpy_peer.adam_hyperparameters(d3rlpy_peer.make_algo(name, cfg, SPEC))
+        assert groups, name
+        for g in groups:
+            assert (g["betas"], g["eps"], g["weight_decay"], g["amsgrad"]) == ((0.9, 0.999), 1e-8, 0, False)
+        lrs = sorted(g["lr"] for g in groups)
+        expected = [cfg.lr] if name == "bc" else [cfg.actor_lr, cfg.critic_lr]
+        assert lrs == pytest.approx(sorted(expected)), name
+
+
 def test_pytorch_init_draws_as_torch_linear_and_flax_init_does_not():
     algo = d3rlpy_peer.make_algo("td3bc", td3bc.TD3BCConfig(), SPEC)
     theirs = d3rlpy_peer.params_from_d3rlpy(algo, td3bc.init(jax.random.PRNGKey(0), SPEC))["critic"]

@@ -95,3 +95,13 @@ def test_parity_benchmark_parses_overrides_and_names_its_variant():
     assert parity.variant_name("td3bc", [], False, False) == "td3bc"
     assert parity.variant_name("td3bc", ["network_init=pytorch"], True, False) == \
         "td3bc+network_init=pytorch+same-init"
+
+
+def test_parity_benchmark_shares_the_d3rlpy_side_across_ours_only_fields():
+    parity = load_benchmark("learner_parity")
+    assert parity.d3rlpy_variant_name("td3bc", ["network_init=pytorch"], False, False) == "td3bc"
+    assert parity.d3rlpy_variant_name("iql", ["expectile=0.9", "log_std_sigmoid=true"], False, False) == \
+        "iql+expectile=0.9"
+    # d3rlpy starting from our initial weights depends on how ours are drawn
+    assert parity.d3rlpy_variant_name("td3bc", ["network_init=pytorch"], True, False) == \
+        "td3bc+network_init=pytorch+same-init"
