@@ -24,6 +24,13 @@ another proposal with a known density, so the estimate stays valid.
 Note: the target uses no entropy bonus (the reference code's `deterministic_backup=True`),
 and networks are 256x256 (the CQL paper used 3 hidden layers) for parity with the others.
 Note: the reference code's first 40k "policy_eval_start" steps of pure BC are not done.
+Note: d3rlpy 2.8's CQL computes the same conservative gap from the same proposals (checked in
+tests/learners/test_d3rlpy_parity.py) but differs elsewhere: its target backs up the mean action
+tanh(mu(s')) (ours and the reference code a sample), it always uses the Lagrange form
+alpha' * cql_alpha * (gap - threshold) (alpha' fixed at 1 when its learning rate is 0, which
+`d3rlpy_peer.make_algo` sets for our fixed-weight default), and it steps the critic, then the
+temperature, then the actor scored by the updated critic and temperature (ours: all three from
+the same state, as the reference code).
 """
 
 from __future__ import annotations

@@ -116,6 +116,9 @@ def make_algo(name: str, config, spec: DataSpec, fit_scaler: bool = False):
             **common, learning_rate=config.lr, encoder_factory=_encoder(config.hidden_dims),
             policy_type="stochastic" if config.stochastic else "deterministic")
     elif name == "cql":
+        if config.target_entropy is not None:
+            raise ValueError(f"d3rlpy's CQL tunes its temperature towards -act_dim; "
+                             f"`target_entropy` must be None, actually: {config.target_entropy}")
         # d3rlpy's CQL is the Lagrange form 5 * (gap - 10) scaled by a tuned alpha'; with
         # alpha_learning_rate 0 alpha' stays 1 and the penalty's gradient is cql_alpha * gap's.
         cfg = d3rlpy.algos.CQLConfig(

@@ -22,7 +22,7 @@ torch.set_num_threads(1)  # a shared 2-core machine: threads contend (40x slower
 
 from activerl.datasets.replay_buffer import Batch  # noqa: E402
 from activerl.datasets.transitions import DataSpec, Transitions  # noqa: E402
-from activerl.learners import bc, d3rlpy_peer, iql, td3bc  # noqa: E402
+from activerl.learners import bc, cql, d3rlpy_peer, iql, td3bc  # noqa: E402
 
 OBS, ACT, B = 4, 2, 64
 SPEC = DataSpec(obs_dim=OBS, act_dim=ACT, action_low=(-1.0,) * ACT, action_high=(1.0,) * ACT,
@@ -148,6 +148,42 @@ def test_iql_actor_cosine_schedule_matches_d3rlpy_cosine_annealing():
         algo.update(d3rlpy_peer.minibatch(batch(i)))
         state, _ = iql.update(state, batch(i), jax.random.PRNGKey(i))
     assert_same_networks(algo, state)
+
+
+def test_cql_conservative_penalty_matches_d3rlpy_on_the_same_samples():
+    """The CQL(H) gap, logsumexp over uniform, pi(s) and pi(s') proposals minus Q(data), per
+    critic, from the same weights and the same proposal draws. (The rest of the update differs
+    by design: d3rlpy backs up the mean action tanh(mu(s')), ours a sample as the reference code;
+    d3rlpy steps the critic, then the temperature, then the actor on the updated critic.)"""
+    cfg = cql.CQLConfig()
+    state = cql.init(jax.random.PRNGKey(0), SPEC, cfg)
+    algo = d3rlpy_peer.make_algo("cql", cfg, SPEC)
+    d3rlpy_peer.copy_to_d3rlpy(state, algo)
+    b, key = batch(0), jax.random.PRNGKey(3)
+    n = cfg.cql_n_actions
+    # Our draws, as cql.update derives them.
+    critic_key, _ = jax.random.split(key)
+    _, rand_key, curr_key, next_key = jax.random.split(critic_key, 4)
+    rand = np.asarray(jax.random.uniform(rand_key, (n, B, ACT), minval=-1.0, maxval=1.0))
+    normals = [np.asarray(jax.vmap(lambda k: jax.random.normal(k, (B, ACT)))(jax.random.split(k, n)))
+               for k in (curr_key, next_key)]
+    queue = [*normals, np.zeros((B, ACT), np.float32)]  # then the actor's own sample (not compared)
+
+    def standard_normal(shape, dtype, device):
+        eps = queue.pop(0)
+        assert tuple(shape) == eps.shape
+        return torch.from_numpy(np.asarray(eps, np.float32).copy())
+
+    def uniform_(tensor, low, high):  # d3rlpy's rows are (state b, sample j) -> b * n + j
+        return tensor.copy_(torch.from_numpy(rand.transpose(1, 0, 2).reshape(B * n, ACT).copy()))
+
+    with mock.patch("torch.distributions.normal._standard_normal", standard_normal), \
+            mock.patch.object(torch.Tensor, "uniform_", uniform_):
+        theirs = algo.update(d3rlpy_peer.minibatch(b))
+    _, ours = cql.update(state, b, key)
+    # d3rlpy: sum over critics of alpha' * weight * (gap - threshold), alpha' = 1, threshold 0.
+    expected = cfg.cql_alpha * 2 * float(ours["critic/cql_gap"])
+    assert theirs["conservative_loss"] == pytest.approx(expected, rel=1e-5)
 
 
 def test_bc_update_matches_d3rlpy():
