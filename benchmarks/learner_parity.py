@@ -200,6 +200,7 @@ def train_d3rlpy(name, config, data, spec, seed, args, side_dir: Path, probe, in
 
     torch.set_num_threads(args.torch_threads)
     buffer = peer_buffer(data, cache)
+    d3rlpy.seed(seed)  # before the networks are built: their initial weights come from torch's RNG
     algo = peer.make_algo(name, config, spec, fit_scaler=not args.ours_scaler)
     if not args.ours_scaler and config.normalize_obs:
         if "scaler" not in cache:  # d3rlpy's fit loops over every transition in Python: once
@@ -228,7 +229,6 @@ def train_d3rlpy(name, config, data, spec, seed, args, side_dir: Path, probe, in
         chunks = [c for c in read_json(chunks_path) if c["steps"] <= done]
     else:
         done, seconds, chunks = 0, 0.0, []
-        d3rlpy.seed(seed)
     keys = D3RLPY_LOSSES[name]
     while done < args.steps:
         n = min(args.chunk, args.steps - done)

@@ -316,3 +316,38 @@ def test_d3rlpy_get_minari_pairs_later_episodes_with_shifted_observations(tmp_pa
     np.testing.assert_array_equal(ep.observations[k], t.observations[start])  # k rows late
     mine = d3rlpy_peer.replay_buffer(t).episodes[k]
     np.testing.assert_array_equal(mine.observations[0], t.observations[start])
+
+
+@pytest.mark.parametrize("side", ["ours", "d3rlpy"])
+def test_parity_benchmark_resumes_each_side_as_if_uninterrupted(tmp_path, side):
+    import argparse
+
+    from tests.benchmark_scripts import load_benchmark
+
+    parity = load_benchmark("learner_parity")
+    t = transitions_with_episode_ends()
+    spec = DataSpec.from_transitions(t)
+    cfg = td3bc.TD3BCConfig(hidden_dims=(16, 16), batch_size=8)
+    rows = parity.probe_rows(t)
+    probe = (t.observations[rows], t.actions[rows])
+    init_state = td3bc.init(jax.random.PRNGKey(0), spec, cfg)
+
+    def run(out, steps):
+        args = argparse.Namespace(steps=steps, chunk=3, torch_threads=1, ours_scaler=False, same_init=False)
+        if side == "ours":
+            return parity.train_ours("td3bc", cfg, t, spec, 0, args, out, probe)[1]
+        return parity.train_d3rlpy("td3bc", cfg, t, spec, 0, args, out, probe, init_state, {})
+
+    straight = run(tmp_path / "straight", 6)
+    run(tmp_path / "resumed", 3)
+    resumed = run(tmp_path / "resumed", 6)
+    if side == "ours":
+        assert max_diff(straight.actor, resumed.actor) == 0.0
+        assert max_diff(straight.critic, resumed.critic) == 0.0
+    else:
+        a, b = (d3rlpy_peer.params_from_d3rlpy(x, init_state) for x in (straight, resumed))
+        assert max_diff(a, b) == 0.0
+    chunks = parity.read_json(tmp_path / "resumed" / "chunks.json")
+    assert [c["steps"] for c in chunks] == [3, 6]
+    assert chunks == [{**c, "train_seconds": c2["train_seconds"]} for c, c2 in
+                      zip(parity.read_json(tmp_path / "straight" / "chunks.json"), chunks, strict=True)]
