@@ -23,7 +23,8 @@ Options that change one side or the other:
 Each side of each seed is its own resumable run under `--out` (default
 benchmarks/runs/learner_parity/<task>/<learner>[+variant]/seed<k>/{ours,d3rlpy}/; a d3rlpy side
 is named without the `--set` fields d3rlpy does not read, OURS_ONLY_FIELDS, so e.g. the default
-and the `network_init=pytorch` runs share theirs): a checkpoint
+and the `network_init=pytorch` runs share theirs, and an ours side without `--same-init` /
+`--ours-scaler`, which only change d3rlpy's): a checkpoint
 after every `--chunk` updates (under `checkpoint/`, not committed: ours resumes exactly; d3rlpy
 restores its modules, optimisers and the NumPy / torch RNG states), `chunks.json` (per chunk:
 the side's mean training losses, plus mean Q(s, a) over both critics and the BC error
@@ -344,10 +345,11 @@ def main() -> None:
         cache: dict = {}  # the task's d3rlpy buffer and fitted scaler, shared by its runs
         for name in args.learners:
             config = learner_config(name, args.overrides)
-            variant = variant_name(name, args.overrides, args.same_init, args.ours_scaler)
-            run_dir = args.out / task_name / variant
-            run_dirs = {"ours": run_dir, "d3rlpy": args.out / task_name / d3rlpy_variant_name(
-                name, args.overrides, args.same_init, args.ours_scaler)}
+            label = variant_name(name, args.overrides, args.same_init, args.ours_scaler)
+            # ours does not depend on --same-init / --ours-scaler, d3rlpy not on OURS_ONLY_FIELDS
+            run_dirs = {"ours": args.out / task_name / variant_name(name, args.overrides, False, False),
+                        "d3rlpy": args.out / task_name / d3rlpy_variant_name(
+                            name, args.overrides, args.same_init, args.ours_scaler)}
             scores = {"ours": [], "d3rlpy": []}
             for seed in args.seeds:
                 print(f"{task_name} {name} seed{seed} (ours: {run_dirs['ours']}, "
@@ -356,7 +358,7 @@ def main() -> None:
                 for side in scores:
                     scores[side].append(res[side]["score"])
             o, d = np.array(scores["ours"]), np.array(scores["d3rlpy"])
-            summary.append((f"PARITY {task_name} {run_dir.name} ours {o.mean():.1f} +- {o.std():.1f} "
+            summary.append((f"PARITY {task_name} {label} ours {o.mean():.1f} +- {o.std():.1f} "
                             f"d3rlpy {d.mean():.1f} +- {d.std():.1f} seeds {len(o)}",
                             metrics_table(run_dirs, args.seeds)))
     print()
