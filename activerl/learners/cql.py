@@ -24,6 +24,13 @@ another proposal with a known density, so the estimate stays valid.
 Note: the target uses no entropy bonus (the reference code's `deterministic_backup=True`),
 and networks are 256x256 (the CQL paper used 3 hidden layers) for parity with the others.
 Note: the reference code's first 40k "policy_eval_start" steps of pure BC are not done.
+Note: d3rlpy 2.8's CQL computes the same conservative gap from the same proposals (checked in
+tests/learners/test_d3rlpy_parity.py) but differs elsewhere: its target backs up the mean action
+tanh(mu(s')) (ours and the reference code a sample), it always uses the Lagrange form
+alpha' * cql_alpha * (gap - threshold) (alpha' fixed at 1 when its learning rate is 0, which
+`d3rlpy_peer.make_algo` sets for our fixed-weight default), and it steps the critic, then the
+temperature, then the actor scored by the updated critic and temperature (ours: all three from
+the same state, as the reference code).
 """
 
 from __future__ import annotations
@@ -42,6 +49,7 @@ from activerl.learners import checkpoint
 from activerl.learners.acting import make_acting
 from activerl.learners.networks import (
     PolicyOutput,
+    check_network_init,
     prepare_batch,
     soft_update,
     standardise,
@@ -84,10 +92,14 @@ class CQLConfig:
     batch_size: int = 256
     # standardise observations with the offline statistics
     normalize_obs: bool = True
+    # initial weights (networks.NETWORK_INITS): "flax" (lecun-normal, zero biases) or "pytorch"
+    # (uniform +-1/sqrt(fan_in), as d3rlpy and the reference codes' torch ports; issue 45)
+    network_init: str = "flax"
 
     def __post_init__(self):
         check_config(self, positive=("cql_n_actions", "cql_temperature", "cql_alpha_lr", "actor_lr",
                                      "critic_lr", "entropy_lr", "batch_size"), unit=("discount", "tau"))
+        check_network_init(self)
         if self.cql_alpha < 0:
             raise ValueError(f"Expect `CQLConfig.cql_alpha` >= 0, actually: {self.cql_alpha}")
 
