@@ -30,6 +30,7 @@ import jax
 import numpy as np
 import optax
 
+from activerl import checks
 from activerl.datasets.replay_buffer import sample_batch
 
 
@@ -76,21 +77,13 @@ def adam_step(tx: optax.GradientTransformation, params, opt_state, grads):
 
 
 def check_config(config, positive: tuple[str, ...] = (), unit: tuple[str, ...] = ()) -> None:
-    """Fail early, naming the field: `positive` fields must be > 0, `unit` fields in [0, 1]."""
-    for name in positive:
-        value = getattr(config, name)
-        if not value > 0:
-            raise ValueError(f"Expect `{type(config).__name__}.{name}` to be positive, actually: {value}")
+    """Fail early, naming the field: `positive` fields must be > 0, `unit` fields in [0, 1], and
+    `hidden_dims` (when the config has it) one or more positive widths."""
+    checks.positive(config, *positive)
     for name in unit:
-        value = getattr(config, name)
-        if not 0.0 <= value <= 1.0:
-            raise ValueError(f"Expect `{type(config).__name__}.{name}` in [0, 1], actually: {value}")
-    hidden = getattr(config, "hidden_dims", (1,))
-    if not isinstance(hidden, tuple) or not hidden or any(int(h) <= 0 for h in hidden):
-        raise ValueError(
-            f"Expect `{type(config).__name__}.hidden_dims` to be a non-empty tuple of positive ints, "
-            f"actually: {hidden!r}"
-        )
+        checks.in_closed(config, name, 0.0, 1.0)
+    if hasattr(config, "hidden_dims"):
+        checks.positive_sizes(config, "hidden_dims")
 
 
 def unchanged_by_finetune(state, total_steps: int):

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from activerl import checks
 from activerl.datasets.replay_buffer import Batch, BufferArrays, sample_batch
 from activerl.datasets.transitions import DataSpec
 from activerl.files import atomic_write_bytes
@@ -93,20 +94,15 @@ def fit_members(state: UncertaintyState, buffer: BufferArrays, n_steps: int, key
 
 def check_common_config(config) -> None:
     """Checks every model's config shares; call from `__post_init__`."""
-    if config.batch_size <= 0:
-        raise ValueError(f"Expect `batch_size` to be positive, actually: {config.batch_size}")
-    if not 0.0 <= config.recent_fraction <= 1.0:
-        raise ValueError(f"Expect `recent_fraction` in [0, 1], actually: {config.recent_fraction}")
-    if config.lr <= 0:
-        raise ValueError(f"Expect `lr` to be positive, actually: {config.lr}")
+    checks.positive(config, "batch_size", "lr")
+    checks.in_closed(config, "recent_fraction", 0.0, 1.0)
 
 
 def check_ensemble_config(config) -> None:
     """`check_common_config` plus what the disagreement models (ensembles) share."""
     check_common_config(config)
     check_metric(config.metric)
-    if config.num_members < 2:
-        raise ValueError(f"Expect `num_members` >= 2 for a disagreement, actually: {config.num_members}")
+    checks.at_least(config, "num_members", 2)  # a disagreement needs two members
 
 
 def check_scoring_inputs(spec: DataSpec, obs, actions=None) -> None:
