@@ -8,7 +8,8 @@ episode is cut at its first entry into the pruned region). Two readings per run:
 - evaluation: the mean score over the last `--last` epochs of the episodes that started in the
   data's region, and of those that started in the pruned region. The starts are rebuilt from the
   evaluation seeds (the env's reset only; no policy is run), so this reads `metrics.jsonl` alone;
-- collection (from `collected/epoch_*.npz`, written by runs since session 18): the share of
+- collection (from `collected/epoch_*.npz`, the full transitions a run keeps locally; they are
+  not committed, so committed runs show only the evaluation): the share of
   collected steps in the data's region, the steps that cross out of it, and the trajectories
   that are in it at some step and earn reward later ("out to the goal": whole demonstrations
   of leaving the data's region for the goal; the learner can also stitch them from pieces);
