@@ -20,10 +20,10 @@ class ReportArgs:
     # has them, else every variant with both an active and a finetune run
     evolution_variants: tuple[str, ...] | None = None
     # glob patterns over task names (e.g. '*-medium-30'): each adds IQM tables over the tasks it
-    # matches, beside the one over all tasks (which holds only the methods run on every task)
+    # matches, beside those over each task family (which hold only the methods run on every task)
     iqm_tasks: tuple[str, ...] = ()
     # glob patterns over the tables' method labels (e.g. 'finetune+y25k' 'active+y25k-noterm'): the
-    # learning-curve and bar figures draw only the rows they match; default: every row
+    # learning-curve, bar and performance-profile figures draw only the rows they match; default: every row
     curve_labels: tuple[str, ...] = ()
 
 

@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import collections
 import fnmatch
+import functools
 from pathlib import Path
+
+import numpy as np
 
 from activerl.experiment.run_dir import RunDir
 from activerl.files import atomic_write_text
-from activerl.report.curves import bar_figure, learning_curves_figure
+from activerl.report.aggregates import backend_line, performance_profile
+from activerl.report.curves import bar_figure, learning_curves_figure, performance_profile_figure
 from activerl.report.runs import find_runs, group_runs
 from activerl.report.stats import curve_from_runs
 from activerl.report.tables import (
@@ -16,7 +20,10 @@ from activerl.report.tables import (
     collection_table,
     epoch_table,
     goal_table,
+    improvement_table,
     iqm_table,
+    labels_on_every_task,
+    scores_by_task,
     task_table,
 )
 
@@ -30,8 +37,8 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
     """`iqm_tasks`: glob patterns over task names (e.g. "*-medium-30"); each adds IQM tables over
     the tasks it matches, so a subset that is complete can be summarised before the rest is.
     `curve_labels`: glob patterns over the tables' method labels (e.g. "active+y25k-noterm"); when
-    given, the learning-curve and bar figures draw only the rows they match (a directory of many
-    variants otherwise draws dozens of lines a panel); the tables keep every row."""
+    given, the learning-curve, bar and performance-profile figures draw only the rows they match (a
+    directory of many variants otherwise draws dozens of lines a panel); the tables keep every row."""
     runs = find_runs(runs_dir)
     grouped = group_runs(runs)
     _require_matches("iqm_tasks", iqm_tasks, set(grouped), "task", runs_dir)
@@ -46,7 +53,7 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
           "*% fewer* = how many fewer online steps the method needs to first reach finetune's best "
           "seed-mean score (online-td3's for the online-* methods; the paper's last column; '-' = never, "
           "or undefined). *epoch 0* = the offline policy (a random one for online-*).", "",
-          machines_line(runs), ""]
+          machines_line(runs), "", backend_line(), ""]
     # A task scored with D4RL's reference returns (locomotion) has one scale: its tables go in the
     # "ours" section, with the paper's column, and are not repeated in the D4RL one.
     one_scale = {t for t, by in grouped.items() if _scales_agree(by)}
@@ -74,9 +81,10 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
                 collected = collection_table(have[task])
                 if collected:
                     md += [f"### {task}: what the collected data held", "", collected, ""]
-        if len(have) > 1:
-            md += [f"### IQM over tasks ({scale} scale)", "", iqm_table(have, key, "final"), "",
-                   iqm_table(have, key, "last-2"), ""]
+        for family, tasks in sorted(_families(have).items()):
+            if len(tasks) > 1:
+                md += _family_aggregates(family, {t: have[t] for t in tasks}, key, scale, ylabel, out,
+                                         curve_labels)
         for pattern in iqm_tasks:
             subset = {t: by for t, by in have.items() if fnmatch.fnmatchcase(t, pattern)}
             if subset:
@@ -104,6 +112,58 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
     path = out / "report.md"
     atomic_write_text(path, "\n".join(md) + "\n")
     return path
+
+
+# The methods a performance profile draws (TD3+BC's, each with any variant), where run on every task.
+PROFILE_METHODS = ("offline", "finetune", "rnd", "active")
+
+
+@functools.cache
+def task_family(task: str) -> str:
+    """The task's family ("maze2d", "locomotion"); "other" for a name the registry does not know."""
+    from activerl.tasks import get_task, task_names
+
+    return get_task(task).family if task in task_names() else "other"
+
+
+def _families(grouped: dict) -> dict[str, list[str]]:
+    out: dict[str, list[str]] = {}
+    for task in sorted(grouped):
+        out.setdefault(task_family(task), []).append(task)
+    return out
+
+
+def _family_aggregates(family: str, grouped: dict, key: str, scale: str, ylabel: str, out: Path,
+                       curve_labels: tuple[str, ...]) -> list[str]:
+    """A family's aggregates over its tasks x seeds: the IQM tables, active's probability of
+    improvement over finetune and the performance profile of the final scores (its figure draws
+    PROFILE_METHODS, those matching `curve_labels` where given)."""
+    md = [f"### IQM over the {family} tasks ({scale} scale: {', '.join(sorted(grouped))})", "",
+          iqm_table(grouped, key, "final"), "", iqm_table(grouped, key, "last-2"), ""]
+    improvement = improvement_table(grouped, key)
+    if improvement:
+        md += [f"### Probability of improvement over the {family} tasks ({scale} scale)", "",
+               "The chance that a run of the method scores above a run of the baseline on a task (ties "
+               "count half), averaged over the tasks.", "", improvement, ""]
+    first = next(iter(grouped.values()))
+    labels = [lb for lb in labels_on_every_task(grouped)
+              if first[lb][0].name in PROFILE_METHODS and _drawn(lb, curve_labels)]
+    if not labels:
+        return md
+    scores = {lb: scores_by_task(grouped, lb, key, "final") for lb in labels}
+    pooled = np.concatenate([np.concatenate(s) for s in scores.values()])
+    pooled = pooled[np.isfinite(pooled)]
+    if pooled.size == 0:
+        return md
+    margin = 0.05 * (pooled.max() - pooled.min()) or 1.0
+    taus = np.linspace(pooled.min() - margin, pooled.max() + margin, 101)
+    name = f"performance-profile-{family}-{scale}.png"
+    performance_profile_figure({lb: performance_profile(s, taus) for lb, s in scores.items()}, taus,
+                               out / name, f"final {ylabel}",
+                               f"{family}: {len(grouped)} tasks, every seed ({scale} scale)")
+    return md + [f"### Performance profile over the {family} tasks ({scale} scale)", "",
+                 "The fraction of runs (every seed of every task) whose final score is above each "
+                 "threshold, with its 95% interval.", "", f"![performance profile]({name})", ""]
 
 
 def _require_matches(field: str, patterns: tuple[str, ...], names: set[str], what: str, runs_dir) -> None:

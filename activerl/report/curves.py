@@ -1,4 +1,5 @@
-"""Learning curves (score vs online environment steps, seed mean and spread) and bar plots."""
+"""Learning curves (score vs online environment steps, seed mean and spread), bar plots and
+performance profiles."""
 
 from __future__ import annotations
 
@@ -56,4 +57,21 @@ def bar_figure(curves_by_task: dict[str, dict[str, Curve]], path, ylabel: str) -
         ax.set_ylabel(ylabel)
         ax.grid(axis="y", alpha=0.3)
         ax.legend(fontsize=7)
+    save_figure(fig, path)
+
+
+def performance_profile_figure(profiles: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+                               taus: np.ndarray, path, xlabel: str, title: str) -> None:
+    """Performance profiles: per method the fraction of runs (all seeds of all tasks) scoring above
+    each threshold, with its 95% interval as a band (`profiles`: label -> (profile, low, high))."""
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    for label, (profile, low, high) in profiles.items():
+        (line,) = ax.plot(taus, profile, linewidth=1.8, label=label)
+        ax.fill_between(taus, low, high, alpha=0.15, color=line.get_color())
+    ax.set_title(title, fontsize=10)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("fraction of runs with score > threshold")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, frameon=False)
     save_figure(fig, path)

@@ -1,10 +1,12 @@
-"""Summary statistics of learning curves: final / last-two / best scores over seeds, the
-interquartile mean with a stratified bootstrap interval (as in rliable), and the paper's
-"% fewer interactions" against the fine-tuning baseline."""
+"""Summary statistics of learning curves: final / last-two / best scores over seeds, our own
+interquartile mean, probability of improvement and score distribution with a stratified bootstrap
+interval (rliable's definitions: the report's fallback where rliable is not installed, see
+`aggregates`), and the paper's "% fewer interactions" against the fine-tuning baseline."""
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 
@@ -50,28 +52,54 @@ def best_score(c: Curve) -> np.ndarray:
 
 
 def iqm(x: np.ndarray) -> float:
-    """Interquartile mean: the mean of the middle 50% of the values (25% trimmed each side)."""
+    """Interquartile mean by rliable's definition (`rliable.metrics.aggregate_iqm`, which is
+    `scipy.stats.trim_mean(x, 0.25)` over all the values): int(n / 4) whole values are dropped from
+    each end, so with n not a multiple of 4 slightly more than the middle half is averaged."""
     v = np.sort(np.asarray(x, np.float64).ravel())
-    n = len(v)
-    if n == 0:
-        return float("nan")
-    lo, hi = n / 4, 3 * n / 4
-    # fractional trimming, so the statistic is continuous in the data (rliable/scipy trim_mean
-    # trims whole elements; with few runs this keeps every run's weight explicit)
-    weights = np.clip(np.minimum(np.arange(1, n + 1), hi) - np.maximum(np.arange(n), lo), 0, 1)
-    return float((weights * v).sum() / weights.sum())
+    cut = len(v) // 4
+    return float("nan") if len(v) == 0 else float(v[cut:len(v) - cut].mean())
+
+
+def improvement_probability(x_by_task: list[np.ndarray], y_by_task: list[np.ndarray]) -> float:
+    """P(X > Y), rliable's `probability_of_improvement`: per task the chance that a run of X scores
+    above a run of Y, ties counting half (the Mann-Whitney U over n_x * n_y), averaged over tasks."""
+    per_task = []
+    for x, y in zip(x_by_task, y_by_task, strict=True):
+        x, y = np.asarray(x, np.float64)[:, None], np.asarray(y, np.float64)[None, :]
+        per_task.append(((x > y).sum() + 0.5 * (x == y).sum()) / (x.size * y.size))
+    return float(np.mean(per_task))
+
+
+def score_distribution(scores_by_task: list[np.ndarray], taus: np.ndarray) -> np.ndarray:
+    """Per threshold tau, the fraction of all runs of all tasks scoring above it (rliable's
+    `score_distributions`, the performance profile)."""
+    pooled = np.concatenate([np.asarray(s, np.float64) for s in scores_by_task])
+    return (pooled[None, :] > np.asarray(taus, np.float64)[:, None]).mean(1)
+
+
+def stratified_bootstrap_interval(statistic: Callable[..., float | np.ndarray],
+                                  samples: list[list[np.ndarray]], reps: int = 2000, alpha: float = 0.05,
+                                  seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The percentile interval of `statistic(*samples)` under rliable's stratified bootstrap: each
+    sample is a list of per-task score arrays, and every array's runs are resampled with
+    replacement on their own (within the task, independently between samples)."""
+    rng = np.random.default_rng(seed)
+
+    def resample(by_task: list[np.ndarray]) -> list[np.ndarray]:
+        return [s[rng.integers(0, len(s), len(s))] for s in by_task]
+
+    stats = np.array([statistic(*(resample(by_task) for by_task in samples)) for _ in range(reps)])
+    return np.quantile(stats, alpha / 2, axis=0), np.quantile(stats, 1 - alpha / 2, axis=0)
 
 
 def iqm_with_ci(scores_by_task: list[np.ndarray], reps: int = 2000, alpha: float = 0.05,
                 seed: int = 0) -> tuple[float, float, float]:
     """IQM over all runs of all tasks, with a stratified bootstrap CI: seeds are resampled with
     replacement within each task. Returns (iqm, low, high)."""
-    rng = np.random.default_rng(seed)
-    pooled = np.concatenate([np.asarray(s, np.float64) for s in scores_by_task])
-    stats = np.empty(reps)
-    for b in range(reps):
-        stats[b] = iqm(np.concatenate([s[rng.integers(0, len(s), len(s))] for s in scores_by_task]))
-    return iqm(pooled), float(np.quantile(stats, alpha / 2)), float(np.quantile(stats, 1 - alpha / 2))
+    scores_by_task = [np.asarray(s, np.float64) for s in scores_by_task]
+    lo, hi = stratified_bootstrap_interval(lambda tasks: iqm(np.concatenate(tasks)), [scores_by_task],
+                                           reps, alpha, seed)
+    return iqm(np.concatenate(scores_by_task)), float(lo), float(hi)
 
 
 def steps_to_reach(c: Curve, target: float) -> float | None:

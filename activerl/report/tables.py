@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from activerl.experiment.run_dir import RunDir
+from activerl.report.aggregates import improvement_estimate, iqm_estimate
 from activerl.report.paper_numbers import ABLATIONS, METRICS, paper_value
 from activerl.report.runs import RunRecord
 from activerl.report.stats import (
@@ -12,7 +13,6 @@ from activerl.report.stats import (
     curve_from_runs,
     fewer_interactions,
     final_score,
-    iqm_with_ci,
     last_two_score,
 )
 
@@ -193,16 +193,52 @@ def ablation_tables(task: str, by_label: dict, key: str = "score_mean",
     return out
 
 
-def iqm_table(grouped: dict, key: str = "score_mean", which: str = "final") -> str:
-    """Per method present on every task: IQM over tasks x seeds with a 95% bootstrap CI."""
-    pick = {"final": final_score, "last-2": last_two_score, "best": best_score}[which]
+PICKS = {"final": final_score, "last-2": last_two_score, "best": best_score}
+
+
+def labels_on_every_task(grouped: dict) -> list[str]:
+    """The method labels run on every task of `grouped` (task -> label -> runs), in method order."""
     labels = set.intersection(*(set(by_label) for by_label in grouped.values())) if grouped else set()
+    return _in_method_order({label: next(g[label] for g in grouped.values()) for label in labels})
+
+
+def scores_by_task(grouped: dict, label: str, key: str = "score_mean", which: str = "final") -> list:
+    """Per task of `grouped` (in name order), the per-seed `which` scores of method `label`."""
+    return [PICKS[which](curve_from_runs(grouped[t][label], key)) for t in sorted(grouped)]
+
+
+def iqm_table(grouped: dict, key: str = "score_mean", which: str = "final") -> str:
+    """Per method present on every task: IQM over tasks x seeds with a 95% bootstrap CI
+    (`aggregates`: rliable's where it imports)."""
     lines = _head(["method", f"IQM of {which} score", "95% CI", "tasks"])
-    for label in _in_method_order({label: next(g[label] for g in grouped.values()) for label in labels}):
-        per_task = [pick(curve_from_runs(grouped[t][label], key)) for t in sorted(grouped)]
-        m, lo, hi = iqm_with_ci(per_task)
-        lines.append(f"| {label} | {m:.1f} | [{lo:.1f}, {hi:.1f}] | {len(per_task)} |")
+    for label in labels_on_every_task(grouped):
+        e = iqm_estimate(scores_by_task(grouped, label, key, which))
+        lines.append(f"| {label} | {e.value:.1f} | [{e.low:.1f}, {e.high:.1f}] | {len(grouped)} |")
     return "\n".join(lines)
+
+
+def improvement_table(grouped: dict, key: str = "score_mean") -> str:
+    """Per active run on every task: the probability that it improves on its finetune baseline
+    (of the same variant where there is one, as in the task tables), on the final and on the
+    last-2 scores, with 95% bootstrap CIs. '' when no active run has a baseline on every task."""
+    labels = labels_on_every_task(grouped)
+    first = next(iter(grouped.values())) if grouped else {}
+    rows = []
+    for label in labels:
+        run = first[label][0]
+        base = _baseline_for(run, dict.fromkeys(labels))
+        if run.name != "active" or base is None:
+            continue
+        cells = []
+        for which in ("final", "last-2"):
+            e = improvement_estimate(scores_by_task(grouped, label, key, which),
+                                     scores_by_task(grouped, base, key, which))
+            cells += [f"{e.value:.2f}", f"[{e.low:.2f}, {e.high:.2f}]"]
+        rows.append(f"| {label} | {base} | " + " | ".join(cells) + f" | {len(grouped)} |")
+    if not rows:
+        return ""
+    header = ["method", "over", "P(better), final", "95% CI", "P(better), last-2", "95% CI", "tasks"]
+    return "\n".join([*_head(header), *rows])
 
 
 _ORDER = ["bc-offline", "offline", "finetune", "rnd", "active", "I+R", "I+P", "I+U", "A+R", "A+P", "A+U",

@@ -6,10 +6,17 @@ import numpy as np
 import pytest
 
 from activerl.experiment.run_dir import RunDir
+from activerl.report import aggregates
 from activerl.report.build import build_report, machines_line
 from activerl.report.runs import find_runs, group_runs
 from activerl.report.stats import Curve, curve_from_runs, fewer_interactions, iqm, iqm_with_ci, steps_to_reach
 from activerl.report.tables import ablation_tables, collection_table, epoch_table, goal_table, task_table
+
+
+@pytest.fixture(autouse=True)
+def fast_bootstrap(monkeypatch):
+    """Reports here need no tight intervals: fewer resamples keep the tests fast."""
+    monkeypatch.setattr(aggregates, "REPS", 50)
 
 
 def write_run(root, task, method, seed, scores, learner="td3bc", steps_per_epoch=5000, variant="",
@@ -226,7 +233,7 @@ def test_iqm_over_a_chosen_subset_of_tasks(tmp_path):
     for task in ("hopper-medium-30", "walker2d-medium-30"):  # active only on the medium tasks
         write_run(tmp_path, task, "active", 0, [20.0, 50.0, 80.0])
     text = build_report(tmp_path, iqm_tasks=("*-medium-30",)).read_text()
-    everywhere = text.split("### IQM over tasks (ours scale)")[1].split("###")[0]
+    everywhere = text.split("### IQM over the locomotion tasks (ours scale")[1].split("###")[0]
     assert "| offline |" in everywhere and "| active |" not in everywhere
     medium = text.split("### IQM over the tasks matching `*-medium-30`")[1].split("###")[0]
     assert "hopper-medium-30, walker2d-medium-30" in medium
