@@ -20,7 +20,9 @@ trial one `make_config`.
     seeds = [0, 1]                         # optional, else the file's
     protocol = "online"                    # optional, else the file's
 
-TOML has no null: the string "none" stands for None (e.g. no trajectory cap). Lists become
+`[variants.""]` (TOML's quoted empty key) overrides the presets' own trials, the variant "" that a
+block gets without `variants` (locomotion's grid sets its evaluation episodes so); other variants
+do not inherit it. TOML has no null: the string "none" stands for None (e.g. no trajectory cap). Lists become
 tuples (hidden sizes)."""
 
 from __future__ import annotations

@@ -85,3 +85,11 @@ def test_bad_toml_and_missing_file(tmp_path):
         load_grid(bad)
     with pytest.raises(FileNotFoundError, match="no grid file"):
         load_grid(tmp_path / "missing.toml")
+
+
+def test_the_presets_variant_can_be_overridden():
+    doc = {"seeds": [0], "variants": {"": {"eval_episodes": 7}, "v": {"epochs": 3}},
+           "trials": [{"tasks": ["maze2d-medium-easy"], "methods": ["active"], "variants": ["", "v"]}]}
+    by_variant = {t.config.variant: t.config for t in parse_grid(doc).trials}
+    assert by_variant[""].eval_episodes == 7
+    assert by_variant["v"].eval_episodes == make_config("maze2d-medium-easy", "active").eval_episodes
