@@ -50,7 +50,7 @@ from activerl.experiment.config import ExperimentConfig
 from activerl.experiment.evaluation import Episodes, evaluate_episodes
 from activerl.experiment.methods import get_method
 from activerl.experiment.run_dir import OFFLINE_MACHINE_FILE, RunDir, offline_path, run_path_for
-from activerl.files import atomic_write_json, read_json
+from activerl.files import atomic_write_json, file_lock, read_json
 from activerl.learners.protocol import get_learner
 from activerl.learners.td3bc import TD3BCConfig
 from activerl.learners.training import mean_metrics
@@ -118,6 +118,12 @@ def scratch_phase(cfg: ExperimentConfig, task, spec: DataSpec, evaluate_now: boo
     return learner_state, evaluation, model_state
 
 
+def _lock_for(entry: Path) -> Path:
+    """The lock file of a shared `_offline/` entry: trials of a sweep running at once on several
+    processes or nodes train the entry once."""
+    return entry.parent / f"{entry.name}.lock"
+
+
 def offline_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataSpec, runs_root: Path,
                   progress) -> tuple:
     """Offline learner, its evaluation, the offline uncertainty model, and the machine record of
@@ -127,40 +133,58 @@ def offline_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataS
     arrays = None
 
     ldir = offline_path(runs_root, cfg.task, "learner", cfg.learner, cfg.offline_key("learner"))
-    if (ldir / "evaluation.json").is_file():
-        learner_state = learner.load(ldir / "learner.msgpack")
-        evaluation = read_json(ldir / "evaluation.json")
-    else:
-        arrays = ReplayBuffer.from_transitions(offline).arrays()
-        learner_state = learner.init(_key(cfg.seed, 0, _LEARNER_INIT), spec, cfg.learner_config)
-        progress.phase("offline: training the learner", cfg.offline_steps)
-        t0 = time.time()
-        learner_state, train_metrics = train_in_chunks(
-            learner.train, learner_state, arrays, cfg.offline_steps, _key(cfg.seed, 0, _LEARNER_TRAIN),
-            cfg.train_chunk, progress)
-        train_time = time.time() - t0
-        progress.phase("offline: evaluating", 1)
-        episodes = evaluate_episodes(task, learner, learner_state, cfg.eval_episodes, eval_seed(cfg.seed, 0))
-        evaluation = {**_scores(task, episodes), "learner_metrics": train_metrics,
-                      "wall_train_s": train_time}
-        learner.save(learner_state, ldir / "learner.msgpack")
-        atomic_write_json(ldir / OFFLINE_MACHINE_FILE, machine_record())
-        atomic_write_json(ldir / "evaluation.json", evaluation)  # last: it marks the phase complete
+    with file_lock(_lock_for(ldir)):  # one process trains a shared entry, the others wait and load it
+        if (ldir / "evaluation.json").is_file():
+            learner_state = learner.load(ldir / "learner.msgpack")
+            evaluation = read_json(ldir / "evaluation.json")
+        else:
+            arrays = ReplayBuffer.from_transitions(offline).arrays()
+            learner_state = learner.init(_key(cfg.seed, 0, _LEARNER_INIT), spec, cfg.learner_config)
+            progress.phase("offline: training the learner", cfg.offline_steps)
+            t0 = time.time()
+            learner_state, train_metrics = train_in_chunks(
+                learner.train, learner_state, arrays, cfg.offline_steps, _key(cfg.seed, 0, _LEARNER_TRAIN),
+                cfg.train_chunk, progress)
+            train_time = time.time() - t0
+            progress.phase("offline: evaluating", 1)
+            episodes = evaluate_episodes(task, learner, learner_state, cfg.eval_episodes,
+                                         eval_seed(cfg.seed, 0))
+            evaluation = {**_scores(task, episodes), "learner_metrics": train_metrics,
+                          "wall_train_s": train_time}
+            learner.save(learner_state, ldir / "learner.msgpack")
+            atomic_write_json(ldir / OFFLINE_MACHINE_FILE, machine_record())
+            atomic_write_json(ldir / "evaluation.json", evaluation)  # last: it marks the phase complete
 
     mdir = offline_path(runs_root, cfg.task, "model", cfg.model, cfg.offline_key("model"))
-    if (mdir / "model.msgpack").is_file():
-        # the entry may have been fitted for another metric (see ExperimentConfig.offline_key)
-        model_state = model.load(mdir / "model.msgpack").replace(config=cfg.model_config)
-    else:
-        arrays = arrays if arrays is not None else ReplayBuffer.from_transitions(offline).arrays()
-        model_state = model.init(_key(cfg.seed, 0, _MODEL_INIT), spec, cfg.model_config)
-        progress.phase(f"offline: fitting the {cfg.model} model", cfg.model_fit_steps)
-        model_state, _ = train_in_chunks(model.fit, model_state, arrays, cfg.model_fit_steps,
-                                          _key(cfg.seed, 0, _MODEL_FIT), cfg.train_chunk, progress)
-        model.save(model_state, mdir / "model.msgpack")
+    with file_lock(_lock_for(mdir)):
+        if (mdir / "model.msgpack").is_file():
+            # the entry may have been fitted for another metric (see ExperimentConfig.offline_key)
+            model_state = model.load(mdir / "model.msgpack").replace(config=cfg.model_config)
+        else:
+            arrays = arrays if arrays is not None else ReplayBuffer.from_transitions(offline).arrays()
+            model_state = model.init(_key(cfg.seed, 0, _MODEL_INIT), spec, cfg.model_config)
+            progress.phase(f"offline: fitting the {cfg.model} model", cfg.model_fit_steps)
+            model_state, _ = train_in_chunks(model.fit, model_state, arrays, cfg.model_fit_steps,
+                                              _key(cfg.seed, 0, _MODEL_FIT), cfg.train_chunk, progress)
+            model.save(model_state, mdir / "model.msgpack")
     machine_file = ldir / OFFLINE_MACHINE_FILE
     learner_machine = read_json(machine_file) if machine_file.is_file() else None
     return learner_state, evaluation, model_state, learner_machine
+
+
+def prepare_offline(cfg: ExperimentConfig, runs_root: str | Path, progress=None) -> None:
+    """The shared offline artefacts of `cfg` (offline learner and model; the "reach" start's goal
+    policy and clusters), from the cache or trained and cached now, without touching its run
+    directory: a sweep trains them once, before the trials that share them start."""
+    if not get_method(cfg.method).offline_data:
+        return  # nothing shared: the scratch phase is each run's own
+    progress = progress or NullProgress()
+    task = get_task(cfg.task, num_samples=cfg.num_samples, seed=cfg.dataset_seed)
+    offline = task.offline_dataset()
+    spec = _spec_for(task, offline)
+    offline_phase(cfg, task, offline, spec, Path(runs_root), progress)
+    if cfg.agent.start.rule == "reach":
+        reach_phase(cfg, task, offline, spec, Path(runs_root), progress)
 
 
 def reach_configs(cfg: ExperimentConfig, task) -> tuple[GoalPolicyConfig, StartClusterConfig]:
@@ -181,36 +205,39 @@ def reach_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataSpe
     built now and cached (under _offline/, beside the offline learner)."""
     goal_cfg, cluster_cfg = reach_configs(cfg, task)
     gdir = offline_path(runs_root, cfg.task, "goal", "td3bc", cfg.artefact_key(goal_cfg))
-    if GoalPolicy.is_saved(gdir):
-        goal_policy = GoalPolicy.load(gdir)
-    else:
-        progress.phase("offline: training the goal policy", goal_cfg.train_steps)
-        last = {}
+    with file_lock(_lock_for(gdir)):
+        if GoalPolicy.is_saved(gdir):
+            goal_policy = GoalPolicy.load(gdir)
+        else:
+            progress.phase("offline: training the goal policy", goal_cfg.train_steps)
+            last = {}
 
-        def on_chunk(n, metrics):
-            last.update(mean_metrics(metrics))
-            progress.advance(n)
+            def on_chunk(n, metrics):
+                last.update(mean_metrics(metrics))
+                progress.advance(n)
 
-        t0 = time.time()
-        goal_policy = train_goal_policy(offline, goal_cfg, _key(cfg.seed, 0, _GOAL_POLICY), spec.action_low,
-                                        spec.action_high, chunk=cfg.train_chunk, on_chunk=on_chunk)
-        atomic_write_json(gdir / "training.json", {"config": dataclasses.asdict(goal_cfg), "metrics": last,
-                                                   "wall_train_s": time.time() - t0})
-        goal_policy.save(gdir)  # its info file, written last, marks the cache entry complete
+            t0 = time.time()
+            goal_policy = train_goal_policy(offline, goal_cfg, _key(cfg.seed, 0, _GOAL_POLICY),
+                                            spec.action_low, spec.action_high, chunk=cfg.train_chunk,
+                                            on_chunk=on_chunk)
+            atomic_write_json(gdir / "training.json", {"config": dataclasses.asdict(goal_cfg),
+                                                       "metrics": last, "wall_train_s": time.time() - t0})
+            goal_policy.save(gdir)  # its info file, written last, marks the cache entry complete
 
     cdir = offline_path(runs_root, cfg.task, "clusters", "louvain", cfg.artefact_key(cluster_cfg))
-    if (cdir / "clusters.npz").is_file():
-        clusters = StartClusters.load(cdir / "clusters.npz")
-    else:
-        progress.phase("offline: clustering the offline states", 1)
-        seed = int(np.random.SeedSequence([cfg.seed, _CLUSTERS]).generate_state(1)[0])
-        t0 = time.time()
-        clusters = cluster_states(offline.observations, cluster_cfg, seed)
-        atomic_write_json(cdir / "clusters.json", {"config": dataclasses.asdict(cluster_cfg), "seed": seed,
-                                                   "num_clusters": clusters.num_clusters,
-                                                   "wall_s": time.time() - t0})
-        clusters.save(cdir / "clusters.npz")
-        progress.advance(1)
+    with file_lock(_lock_for(cdir)):
+        if (cdir / "clusters.npz").is_file():
+            clusters = StartClusters.load(cdir / "clusters.npz")
+        else:
+            progress.phase("offline: clustering the offline states", 1)
+            seed = int(np.random.SeedSequence([cfg.seed, _CLUSTERS]).generate_state(1)[0])
+            t0 = time.time()
+            clusters = cluster_states(offline.observations, cluster_cfg, seed)
+            atomic_write_json(cdir / "clusters.json", {"config": dataclasses.asdict(cluster_cfg),
+                                                       "seed": seed, "num_clusters": clusters.num_clusters,
+                                                       "wall_s": time.time() - t0})
+            clusters.save(cdir / "clusters.npz")
+            progress.advance(1)
     return goal_policy, clusters
 
 

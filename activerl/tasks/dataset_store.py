@@ -24,11 +24,9 @@ rather than generating it again.
 
 from __future__ import annotations
 
-import fcntl
 import logging
 import re
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +35,7 @@ from activerl.datasets import minari_io
 from activerl.datasets.cache import minari_root
 from activerl.datasets.minari_io import DataFileError
 from activerl.datasets.transitions import FIELDS, Transitions
-from activerl.files import atomic_write_with
+from activerl.files import atomic_write_with, file_lock
 
 FLAT_CACHE = "activerl-flat.npz"
 _log = logging.getLogger(__name__)
@@ -95,17 +93,9 @@ def load_or_generate(dataset_id: str, root: Path, metadata: dict, task_name: str
         return t
 
 
-@contextmanager
-def _dataset_lock(dataset_id: str, root: Path) -> Iterator[None]:
-    """Hold an exclusive lock on this dataset id (released when the process ends, even if killed)."""
-    lock = Path(root) / ".locks" / (dataset_id.replace("/", "__") + ".lock")
-    lock.parent.mkdir(parents=True, exist_ok=True)
-    with open(lock, "a") as f:
-        fcntl.flock(f, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(f, fcntl.LOCK_UN)
+def _dataset_lock(dataset_id: str, root: Path):
+    """An exclusive lock on this dataset id, so one process generates it while others wait."""
+    return file_lock(Path(root) / ".locks" / (dataset_id.replace("/", "__") + ".lock"))
 
 
 def read_dataset(dataset_id: str, root: Path) -> Transitions:

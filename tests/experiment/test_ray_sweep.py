@@ -1,0 +1,143 @@
+"""`activerl sweep` on a local Ray (tiny configs): two trials sharing an offline phase give the
+metrics of a plain run; a failing trial is reported while the other finishes; a killed sweep
+started again resumes its unfinished trial from its last epoch. The workers are not pinned here, so
+that their floats are those of this (unpinned) test process: XLA's depend on the usable cores.
+
+Pinning itself is checked on its own (`test_pin_process_pins_every_thread`)."""
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytest.importorskip("ray")
+
+from activerl.experiment.grid import load_grid  # noqa: E402
+from activerl.experiment.loop import run_experiment  # noqa: E402
+from activerl.experiment.ray_sweep import run_ray_sweep, shared_key  # noqa: E402
+from activerl.experiment.run_dir import RunDir, run_path_for  # noqa: E402
+
+pytestmark = pytest.mark.slow
+
+TINY_GRID = """
+seeds = [0]
+
+[variants.tiny]
+epochs = 2
+steps_per_epoch = 150
+offline_steps = 60
+learner_steps_per_epoch = 40
+model_fit_steps = 40
+model_refit_steps = 20
+eval_episodes = 2
+num_samples = 4000
+train_chunk = 20
+learner_config = { hidden_dims = [32, 32], batch_size = 32 }
+model_config = { hidden = 32, embed_dim = 8, num_members = 3, batch_size = 32 }
+
+[[trials]]
+tasks = ["maze2d-medium-easy"]
+methods = ["finetune", "active"]
+variants = ["tiny"]
+"""
+
+
+def comparable(lines):
+    return [{k: v for k, v in line.items() if not k.startswith("wall_")} for line in lines]
+
+
+@pytest.fixture(scope="module")
+def grid(tmp_path_factory):
+    path = tmp_path_factory.mktemp("grid") / "tiny.toml"
+    path.write_text(TINY_GRID)
+    return path
+
+
+def metrics_of(runs_dir, cfg):
+    return comparable(RunDir(run_path_for(runs_dir, cfg)).read_metrics())
+
+
+def test_two_trials_share_the_offline_phase_and_match_a_plain_run(grid, tmp_path):
+    trials = load_grid(grid).trials
+    assert len(trials) == 2 and shared_key(trials[0].config) == shared_key(trials[1].config)
+    outcome = run_ray_sweep(list(trials), tmp_path / "ray", workers=2, pin=False)
+    assert sorted(outcome.finished) == sorted(t.label for t in trials) and not outcome.failed
+    offline = list((tmp_path / "ray" / "maze2d-medium-easy" / "_offline").glob("learner-*"))
+    assert len([p for p in offline if p.is_dir()]) == 1  # trained once, by the prepare job
+    for t in trials:
+        plain = run_experiment(t.config, tmp_path / "plain")
+        assert metrics_of(tmp_path / "ray", t.config) == comparable(plain), t.label
+    again = run_ray_sweep(list(trials), tmp_path / "ray", workers=2, pin=False)
+    assert sorted(again.skipped) == sorted(t.label for t in trials) and not again.finished
+
+
+def test_a_failing_trial_is_reported_and_the_other_finishes(grid, tmp_path):
+    trials = load_grid(grid).trials
+    bad = trials[1]
+    run = RunDir(run_path_for(tmp_path, bad.config))
+    # a run directory written by another config: the trial fails when it opens it
+    run.write_config(dataclasses.replace(bad.config, eval_episodes=3).to_dict())
+    outcome = run_ray_sweep(list(trials), tmp_path, workers=2, pin=False)
+    assert outcome.finished == [trials[0].label]
+    assert list(outcome.failed) == [bad.label] and "different config" in outcome.failed[bad.label]
+
+
+def test_killed_sweep_resumes(grid, tmp_path):
+    trials = load_grid(grid).trials
+    active = next(t for t in trials if t.config.method == "active")
+    runs_dir = tmp_path / "runs"
+    cmd = [sys.executable, "-m", "activerl.cli", "sweep", str(grid), "--runs-dir", str(runs_dir),
+           "--workers", "1", "--methods", "active", "--no-progress", "--no-pin"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    metrics_path = RunDir(run_path_for(runs_dir, active.config)).metrics_path
+    deadline = time.time() + 300
+    try:
+        while time.time() < deadline:  # kill once epoch 1 is written, before epoch 2
+            if metrics_path.exists() and any(json.loads(line)["epoch"] == 1
+                                             for line in metrics_path.read_text().splitlines() if line):
+                break
+            assert proc.poll() is None, "the sweep ended before it could be killed"
+            time.sleep(0.2)
+        else:
+            pytest.fail("epoch 1 was not written in time")
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # the driver and the local Ray it started
+        except ProcessLookupError:
+            pass
+        proc.wait()
+    epochs = [json.loads(line)["epoch"] for line in metrics_path.read_text().splitlines() if line]
+    assert epochs[-1] < active.config.epochs  # the kill left the trial unfinished
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    assert "1 finished" in result.stdout
+    machines = RunDir(run_path_for(runs_dir, active.config)).read_machines()
+    assert [m["start_epoch"] for m in machines][-1] >= 1  # resumed, not started over
+    plain = run_experiment(active.config, tmp_path / "plain")
+    assert metrics_of(runs_dir, active.config) == comparable(plain)
+
+
+def test_pin_process_pins_every_thread():
+    import threading
+
+    from activerl.experiment.ray_sweep import pin_process
+
+    core = sorted(os.sched_getaffinity(0))[-1]
+    before = os.sched_getaffinity(0)
+    stop = threading.Event()
+    thread = threading.Thread(target=stop.wait)
+    thread.start()  # a thread that exists before the pinning, as Ray's do
+    try:
+        pin_process(core)
+        for tid in os.listdir("/proc/self/task"):
+            assert os.sched_getaffinity(int(tid)) == {core}
+    finally:
+        stop.set()
+        thread.join()
+        for tid in os.listdir("/proc/self/task"):
+            os.sched_setaffinity(int(tid), before)
