@@ -10,9 +10,12 @@ Ours: one `train(n_steps)` call (a lax.scan) after a compile-only warm-up of the
 `TD3PlusBC` and `IQL` through `update()` on sampled batches. Run it alone on the machine:
 two CPU-heavy processes slow each other many-fold.
 
-FLOP/s: the matmul FLOPs of one TD3+BC step counted by hand (2 * B * multiply-adds; a
-backward pass counted as twice its forward, the actor step every 2nd step), times our rate,
-over the FP32 peak = cores * GHz * FLOP/cycle (AVX-512 with 2 FMA units: 2 * 16 * 2 = 64).
+FLOP/s: the matmul FLOPs of one TD3+BC and one IQL step counted by hand (2 * B * multiply-adds;
+a backward pass counted as twice its forward, TD3+BC's actor step every 2nd step), times our
+rate, over two ceilings: the FP32 rate of a large single-threaded `jnp.dot` measured in the
+same run (the ceiling a learner can reach on this core), and the nominal peak = cores * GHz *
+FLOP/cycle (AVX-512 with 2 FMA units: 2 * 16 * 2 = 64). XLA runs single-threaded (the sweeps'
+flags, set here unless XLA_FLAGS is given), as every process of a sweep does.
 """
 
 from __future__ import annotations
@@ -23,6 +26,8 @@ import os
 import time
 
 import numpy as np
+
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
 
 OBS, ACT, N_DATA, BATCH, HIDDEN = 17, 6, 100_000, 256, 256
 
@@ -66,6 +71,33 @@ def td3bc_flops_per_step(obs: int = OBS, act: int = ACT, hidden: int = HIDDEN, b
     # actor step (every 2nd): actor fwd + bwd (3x), Q1 forward + backward to its input (~2x).
     macs = actor + 2 * critic + 3 * 2 * critic + (3 * actor + 2 * critic) / 2
     return 2.0 * batch * macs
+
+
+def iql_flops_per_step(obs: int = OBS, act: int = ACT, hidden: int = HIDDEN, batch: int = BATCH) -> float:
+    critic = (obs + act) * hidden + hidden * hidden + hidden
+    value = obs * hidden + hidden * hidden + hidden
+    actor = obs * hidden + hidden * hidden + hidden * act
+    # V(s) fwd + bwd (3x) and V(s') forward; 2 target Q forward (the expectile target and the
+    # advantage); 2 Q fwd + bwd (3x); the actor's log-likelihood fwd + bwd (3x)
+    macs = 3 * value + value + 2 * critic + 3 * 2 * critic + 3 * actor
+    return 2.0 * batch * macs
+
+
+def measured_matmul_rate(n: int = 2048, reps: int = 10) -> float:
+    """FP32 FLOP/s of an n x n by n x n `jnp.dot` under this process's XLA flags (best of reps)."""
+    import jax
+    import jax.numpy as jnp
+
+    a = jax.random.normal(jax.random.PRNGKey(0), (n, n), jnp.float32)
+    b = jax.random.normal(jax.random.PRNGKey(1), (n, n), jnp.float32)
+    dot = jax.jit(jnp.dot)
+    dot(a, b).block_until_ready()
+    best = float("inf")
+    for _ in range(reps):
+        start = time.perf_counter()
+        dot(a, b).block_until_ready()
+        best = min(best, time.perf_counter() - start)
+    return 2.0 * n**3 / best
 
 
 def fp32_peak(flops_per_cycle: int) -> tuple[float, str]:
@@ -194,11 +226,15 @@ def main() -> None:
                        ("ours iql", "d3rlpy iql")):
         if peer in rates:
             print(f"{ours} / {peer}: {rates[ours] / rates[peer]:.2f}x")
-    flops = td3bc_flops_per_step()
+    measured = measured_matmul_rate()
     peak, how = fp32_peak(args.flops_per_cycle)
-    achieved = flops * rates["ours td3bc"]
-    print(f"ours td3bc: {flops / 1e9:.3f} GFLOP/step -> {achieved / 1e9:.1f} GFLOP/s = "
-          f"{100 * achieved / peak:.1f}% of FP32 peak {peak / 1e9:.0f} GFLOP/s ({how})")
+    print(f"measured single-threaded FP32 matmul (2048^3 jnp.dot): {measured / 1e9:.1f} GFLOP/s; "
+          f"nominal peak {peak / 1e9:.0f} GFLOP/s ({how})")
+    for name, flops in (("td3bc", td3bc_flops_per_step()), ("iql", iql_flops_per_step())):
+        achieved = flops * rates[f"ours {name}"]
+        print(f"ours {name}: {flops / 1e9:.3f} GFLOP/step -> {achieved / 1e9:.1f} GFLOP/s = "
+              f"{100 * achieved / measured:.0f}% of the measured matmul rate, "
+              f"{100 * achieved / peak:.1f}% of the nominal peak")
 
 
 if __name__ == "__main__":
