@@ -14,7 +14,8 @@
 The grid is benchmarks/grids/maze2d.toml: its tasks, the methods each variant runs, and the
 variants with what each changes and why; `--part P` runs its blocks named P or P-*, under the
 given seeds and protocol (the online part keeps protocol `online`).
-`activerl sweep benchmarks/grids/maze2d.toml --blocks main main-bc` runs the main part on Ray.
+`activerl sweep benchmarks/grids/maze2d.toml --blocks main` runs the main part on Ray
+(`--blocks table`: the runs of the main table in benchmarks/RESULTS.md).
 
 Each run lives in benchmarks/runs/maze2d/<task>/<learner>-<method>/seed<k>; finished runs are
 skipped and unfinished ones resumed from their last epoch checkpoint, so the script can be
@@ -80,7 +81,7 @@ def main() -> int:
 
     grid = table_grid(doc, args.seeds, args.protocol)
     task_order = list(dict.fromkeys(t.config.task for t in grid.trials))
-    blocks = None if args.part == "all" else [t.block for t in grid.trials if part_of(t.block) == args.part]
+    blocks = None if args.part == "all" else [args.part]  # the part's blocks: P and P-*
     trials = [t for t in select(grid, blocks, args.tasks, args.methods)
               if args.variants is None or t.config.variant in args.variants]
     # Task-major, then seed: a seed's shared offline phase is trained once, early.

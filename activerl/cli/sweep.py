@@ -23,7 +23,7 @@ class SweepArgs:
     workers: int | None = None  # concurrent trials (default: one per core of the machine or cluster)
     no_pin: bool = False  # do not pin each local worker to its own core
     sequential: bool = False  # run in this process, one trial after the other, without Ray
-    blocks: tuple[str, ...] | None = None  # only the [[trials]] blocks with these names
+    blocks: tuple[str, ...] | None = None  # only these [[trials]] blocks (NAME also picks NAME-*)
     tasks: tuple[str, ...] | None = None  # only these tasks
     methods: tuple[str, ...] | None = None  # only these methods
     seeds: tuple[int, ...] | None = None  # only these seeds
@@ -47,7 +47,8 @@ def main(argv: list[str]) -> int:
         raise ValueError(f"{args.grid}: no trial matches the given --blocks / --tasks / --methods / --seeds")
     if args.dry_run:
         for t in trials:
-            print(f"{'done' if is_complete(runs_dir, t.config) else 'todo'}  {t.label}  [{t.block}]")
+            state = "done" if is_complete(runs_dir, t.config) else "todo"
+            print(f"{state}  {t.label}  [{', '.join(t.blocks)}]")
         return 0
     if args.sequential:
         run_sweep([t.config for t in trials], runs_dir, progress=args.progress, log=print)

@@ -12,7 +12,7 @@ trial one `make_config`.
     model_config = { hidden = 512 }
 
     [[trials]]                             # one block: the product of its lists
-    name = "main"                          # optional; `--blocks main` picks blocks by name
+    name = "main"                          # optional; `--blocks main` picks main and main-*
     tasks = ["maze2d-medium-easy", "maze2d-large-easy"]
     methods = ["finetune", "active"]
     variants = ["", "y25k"]                # optional, default [""] (the presets)
@@ -41,10 +41,15 @@ NESTED_OVERRIDES = {"agent": "agent_overrides", "learner_config": "learner_overr
 
 @dataclasses.dataclass(frozen=True)
 class Trial:
-    """One run of the sweep, and the grid block that made it."""
+    """One run of the sweep, and the grid blocks that make it (a run may sit in several: a table's
+    block and the ablation block that also holds it)."""
 
     config: ExperimentConfig
-    block: str
+    blocks: tuple[str, ...]
+
+    @property
+    def block(self) -> str:
+        return self.blocks[0]
 
     @property
     def label(self) -> str:
@@ -131,10 +136,13 @@ def parse_grid(doc: dict, source: str = "<grid>") -> Grid:
                             raise ValueError(f"{where} (task {task}, method {method}, variant "
                                              f"{variant!r}, seed {seed}): {e}") from e
                         key = (cfg.task, cfg.run_name, cfg.seed)
-                        if key in trials and trials[key].config != cfg:
+                        if key not in trials:
+                            trials[key] = Trial(cfg, (name,))
+                        elif trials[key].config != cfg:
                             raise ValueError(f"{where}: {cfg.task} {cfg.run_name} seed {seed} is also "
                                              f"made by block {trials[key].block!r} with another config")
-                        trials.setdefault(key, Trial(cfg, name))
+                        elif name not in trials[key].blocks:
+                            trials[key] = Trial(cfg, (*trials[key].blocks, name))
     runs_dir = doc.get("runs_dir")
     if runs_dir is not None and not isinstance(runs_dir, str):
         raise ValueError(f"{source}: expect `runs_dir` to be a path string, actually: {runs_dir!r}")
@@ -157,12 +165,19 @@ def load_grid(path: str | Path) -> Grid:
     return parse_grid(doc, str(path))
 
 
+def _block_matches(block: str, wanted: str) -> bool:
+    return block == wanted or block.startswith(f"{wanted}-")
+
+
 def select(grid: Grid, blocks=None, tasks=None, methods=None, seeds=None) -> list[Trial]:
-    """The trials whose block, task, method and seed are in the given lists (None: any)."""
-    known = {t.block for t in grid.trials}
-    for b in blocks or ():
-        if b not in known:
-            raise ValueError(f"{grid.source}: no block named {b!r}; blocks: {sorted(known)}")
+    """The trials in any of `blocks` (a name picks that block and the blocks `<name>-*`) whose
+    task, method and seed are in the given lists (None: any)."""
+    known = {b for t in grid.trials for b in t.blocks}
+    for wanted in blocks or ():
+        if not any(_block_matches(b, wanted) for b in known):
+            raise ValueError(f"{grid.source}: no block named {wanted!r} or {wanted}-*; "
+                             f"blocks: {sorted(known)}")
     return [t for t in grid.trials
-            if (blocks is None or t.block in blocks) and (tasks is None or t.config.task in tasks)
+            if (blocks is None or any(_block_matches(b, w) for b in t.blocks for w in blocks))
+            and (tasks is None or t.config.task in tasks)
             and (methods is None or t.config.method in methods) and (seeds is None or t.config.seed in seeds)]

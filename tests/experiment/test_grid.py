@@ -93,3 +93,17 @@ def test_the_presets_variant_can_be_overridden():
     by_variant = {t.config.variant: t.config for t in parse_grid(doc).trials}
     assert by_variant[""].eval_episodes == 7
     assert by_variant["v"].eval_episodes == make_config("maze2d-medium-easy", "active").eval_episodes
+
+
+def test_a_run_in_two_blocks_belongs_to_both_and_prefixes_pick_blocks():
+    block = {"tasks": ["maze2d-medium-easy"], "methods": ["active"]}
+    doc = {"seeds": [0], "trials": [{"name": "table-main", **block},
+                                    {"name": "ablations", **block, "methods": ["active", "I+U"]}]}
+    grid = parse_grid(doc, "g.toml")
+    assert {t.label: t.blocks for t in grid.trials} == {
+        "maze2d-medium-easy td3bc-active seed 0": ("table-main", "ablations"),
+        "maze2d-medium-easy td3bc-I+U seed 0": ("ablations",)}
+    assert [t.config.method for t in select(grid, blocks=["table"])] == ["active"]
+    assert len(select(grid, blocks=["ablations"])) == 2
+    with pytest.raises(ValueError, match="no block named 'tab'"):
+        select(grid, blocks=["tab"])
