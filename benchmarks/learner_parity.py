@@ -43,6 +43,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import pickle
 import random
 import time
@@ -103,9 +104,10 @@ def learner_config(name: str, overrides: list[str]):
 OURS_ONLY_FIELDS = frozenset({"network_init", "log_std_sigmoid", "q_target_after_value_step"})
 
 
-def d3rlpy_variant_name(name: str, overrides: list[str], same_init: bool, ours_scaler: bool) -> str:
+def d3rlpy_variant_name(name: str, overrides: list[str], same_init: bool, ours_scaler: bool,
+                        get_minari: bool = False) -> str:
     kept = overrides if same_init else [o for o in overrides if o.partition("=")[0] not in OURS_ONLY_FIELDS]
-    return variant_name(name, kept, same_init, ours_scaler)
+    return variant_name(name, kept, same_init, ours_scaler) + ("+get_minari" if get_minari else "")
 
 
 def variant_name(name: str, overrides: list[str], same_init: bool, ours_scaler: bool) -> str:
@@ -181,14 +183,29 @@ def train_ours(name, config, data, spec, seed, args, side_dir: Path, probe) -> o
     return defn, state
 
 
-def peer_buffer(data: Transitions, cache: dict):
-    """The task's d3rlpy ReplayBuffer, built once (2M rows take about a minute in Python)."""
+def peer_buffer(data: Transitions, cache: dict, minari_id: str | None = None):
+    """The task's d3rlpy ReplayBuffer, built once (2M rows take about a minute in Python): from our
+    rows, or with `minari_id` by d3rlpy's own `get_minari` on the task's Minari file (whose
+    observations run behind their actions, activerl/learners/d3rlpy_peer.py: to measure what that
+    reading does to d3rlpy's scores)."""
     from activerl.learners import d3rlpy_peer as peer
 
     if "buffer" not in cache:
         start = time.perf_counter()
-        cache["buffer"] = peer.replay_buffer(data)
-        print(f"  d3rlpy ReplayBuffer of {len(data):,} transitions: {time.perf_counter() - start:.0f}s",
+        if minari_id is None:
+            cache["buffer"] = peer.replay_buffer(data)
+        else:
+            import d3rlpy
+
+            from activerl.datasets.cache import minari_root
+
+            os.environ["MINARI_DATASETS_PATH"] = str(minari_root())
+            # get_minari ends by wrapping the recovered env in a TimeLimit, which fails on our envs'
+            # specs (no max_episode_steps; the tasks end episodes themselves): skip that wrapper only
+            d3rlpy.datasets.GymnasiumTimeLimit = lambda env, max_episode_steps: env
+            cache["buffer"], _ = d3rlpy.datasets.get_minari(minari_id)
+        print(f"  d3rlpy ReplayBuffer of {cache['buffer'].transition_count:,} transitions: "
+              f"{time.perf_counter() - start:.0f}s",
               flush=True)
     return cache["buffer"]
 
@@ -200,7 +217,7 @@ def train_d3rlpy(name, config, data, spec, seed, args, side_dir: Path, probe, in
     from activerl.learners import d3rlpy_peer as peer
 
     torch.set_num_threads(args.torch_threads)
-    buffer = peer_buffer(data, cache)
+    buffer = peer_buffer(data, cache, args.minari_id if args.d3rlpy_get_minari else None)
     d3rlpy.seed(seed)  # before the networks are built: their initial weights come from torch's RNG
     algo = peer.make_algo(name, config, spec, fit_scaler=not args.ours_scaler)
     if not args.ours_scaler and config.normalize_obs:
@@ -323,6 +340,8 @@ def main() -> None:
                    help="override a field of our learner config (and d3rlpy's counterpart)")
     p.add_argument("--same-init", action="store_true", help="d3rlpy starts from our initial weights")
     p.add_argument("--ours-scaler", action="store_true", help="d3rlpy uses our observation statistics")
+    p.add_argument("--d3rlpy-get-minari", action="store_true",
+                   help="d3rlpy reads the task's Minari file with its own get_minari instead of our rows")
     p.add_argument("--torch-threads", type=int, default=1,
                    help="torch's intra-op threads for d3rlpy (1: on a shared 2-core machine 2 threads "
                         "ran 40x slower than 1)")
@@ -343,13 +362,14 @@ def main() -> None:
         rows = probe_rows(data)
         probe = (data.observations[rows], data.actions[rows])
         cache: dict = {}  # the task's d3rlpy buffer and fitted scaler, shared by its runs
+        args.minari_id = task.dataset_id
         for name in args.learners:
             config = learner_config(name, args.overrides)
             label = variant_name(name, args.overrides, args.same_init, args.ours_scaler)
             # ours does not depend on --same-init / --ours-scaler, d3rlpy not on OURS_ONLY_FIELDS
             run_dirs = {"ours": args.out / task_name / variant_name(name, args.overrides, False, False),
                         "d3rlpy": args.out / task_name / d3rlpy_variant_name(
-                            name, args.overrides, args.same_init, args.ours_scaler)}
+                            name, args.overrides, args.same_init, args.ours_scaler, args.d3rlpy_get_minari)}
             scores = {"ours": [], "d3rlpy": []}
             for seed in args.seeds:
                 print(f"{task_name} {name} seed{seed} (ours: {run_dirs['ours']}, "
