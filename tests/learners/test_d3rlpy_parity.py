@@ -333,7 +333,8 @@ def test_parity_benchmark_resumes_each_side_as_if_uninterrupted(tmp_path, side):
     init_state = td3bc.init(jax.random.PRNGKey(0), spec, cfg)
 
     def run(out, steps):
-        args = argparse.Namespace(steps=steps, chunk=3, torch_threads=1, ours_scaler=False, same_init=False)
+        args = argparse.Namespace(steps=steps, chunk=3, torch_threads=1, ours_scaler=False, same_init=False,
+                                  d3rlpy_get_minari=False)
         if side == "ours":
             return parity.train_ours("td3bc", cfg, t, spec, 0, args, out, probe)[1]
         return parity.train_d3rlpy("td3bc", cfg, t, spec, 0, args, out, probe, init_state, {})
