@@ -1,6 +1,6 @@
 """`activerl sweep` on a local Ray (tiny configs): two trials sharing an offline phase give the
-metrics of a plain run; a failing trial is reported while the other finishes; a killed sweep
-started again resumes its unfinished trial from its last epoch. The workers are not pinned here, so
+metrics of a plain run while a failing third is reported; a killed sweep started again resumes
+its unfinished trial from its last epoch. The workers are not pinned here, so
 that their floats are those of this (unpinned) test process: XLA's depend on the usable cores.
 
 Pinning itself is checked on its own (`test_pin_process_pins_every_thread`)."""
@@ -17,7 +17,7 @@ import pytest
 
 pytest.importorskip("ray")
 
-from activerl.experiment.grid import load_grid  # noqa: E402
+from activerl.experiment.grid import Trial, load_grid  # noqa: E402
 from activerl.experiment.loop import run_experiment  # noqa: E402
 from activerl.experiment.ray_sweep import run_ray_sweep, shared_key  # noqa: E402
 from activerl.experiment.run_dir import RunDir, run_path_for  # noqa: E402
@@ -62,29 +62,24 @@ def metrics_of(runs_dir, cfg):
     return comparable(RunDir(run_path_for(runs_dir, cfg)).read_metrics())
 
 
-def test_two_trials_share_the_offline_phase_and_match_a_plain_run(grid, tmp_path):
-    trials = load_grid(grid).trials
+def test_trials_share_the_offline_phase_match_a_plain_run_and_a_failure_is_reported(grid, tmp_path):
+    trials = list(load_grid(grid).trials)
     assert len(trials) == 2 and shared_key(trials[0].config) == shared_key(trials[1].config)
-    outcome = run_ray_sweep(list(trials), tmp_path / "ray", workers=2, pin=False)
-    assert sorted(outcome.finished) == sorted(t.label for t in trials) and not outcome.failed
-    offline = list((tmp_path / "ray" / "maze2d-medium-easy" / "_offline").glob("learner-*"))
-    assert len([p for p in offline if p.is_dir()]) == 1  # trained once, by the prepare job
+    # a third trial whose run directory was written by another config: it fails when it opens it
+    bad = Trial(dataclasses.replace(trials[1].config, seed=1), ("tiny",))
+    RunDir(run_path_for(tmp_path / "ray", bad.config)).write_config(
+        dataclasses.replace(bad.config, eval_episodes=3).to_dict())
+    outcome = run_ray_sweep([*trials, bad], tmp_path / "ray", workers=2, pin=False)
+    assert sorted(outcome.finished) == sorted(t.label for t in trials)
+    assert list(outcome.failed) == [bad.label] and "different config" in outcome.failed[bad.label]
+    cache = tmp_path / "ray" / "maze2d-medium-easy" / "_offline"
+    offline = [p for p in cache.glob("learner-*") if p.is_dir()]
+    assert len(offline) == 2  # one per seed, each trained once, by its prepare job
     for t in trials:
         plain = run_experiment(t.config, tmp_path / "plain")
         assert metrics_of(tmp_path / "ray", t.config) == comparable(plain), t.label
-    again = run_ray_sweep(list(trials), tmp_path / "ray", workers=2, pin=False)
+    again = run_ray_sweep(trials, tmp_path / "ray", workers=2, pin=False)  # all done: Ray not started
     assert sorted(again.skipped) == sorted(t.label for t in trials) and not again.finished
-
-
-def test_a_failing_trial_is_reported_and_the_other_finishes(grid, tmp_path):
-    trials = load_grid(grid).trials
-    bad = trials[1]
-    run = RunDir(run_path_for(tmp_path, bad.config))
-    # a run directory written by another config: the trial fails when it opens it
-    run.write_config(dataclasses.replace(bad.config, eval_episodes=3).to_dict())
-    outcome = run_ray_sweep(list(trials), tmp_path, workers=2, pin=False)
-    assert outcome.finished == [trials[0].label]
-    assert list(outcome.failed) == [bad.label] and "different config" in outcome.failed[bad.label]
 
 
 def test_killed_sweep_resumes(grid, tmp_path):
