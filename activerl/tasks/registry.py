@@ -111,3 +111,9 @@ for _env in ("halfcheetah", "hopper", "walker2d"):
             _name = f"{_env}-{_level}" + ("-30" if _subsample else "")
             register(_name, _locomotion_factory(_env, _level, _subsample),
                      "activerl.tasks.locomotion_env:LocomotionEnv", {"env": _env})
+
+
+# The roundabout's environment alone, before its task (dataset, references) exists; the task
+# `roundabout` will register `activerl/roundabout-v0` through `register` as the others do.
+ROUNDABOUT_ENV_ID = f"{GYM_NAMESPACE}/roundabout-env-v0"
+gym.register(id=ROUNDABOUT_ENV_ID, entry_point="activerl.tasks.roundabout_env:RoundaboutDrivingEnv")
