@@ -28,7 +28,7 @@ from activerl.datasets.cache import DATA_DIR_ENV, data_dir
 from activerl.experiment.config import ExperimentConfig
 from activerl.experiment.grid import Trial
 from activerl.experiment.run_dir import RunDir, run_path_for
-from activerl.experiment.sweep import find_same_run, is_complete
+from activerl.experiment.sweep import is_complete, twin_of
 from activerl.machine import usable_cpus
 
 # One thread per worker (measured: two single-threaded processes reach 1.4x one process, while
@@ -175,14 +175,11 @@ def run_ray_sweep(trials: list[Trial], runs_dir: str | Path, workers: int | None
     outcome = SweepOutcome()
     pending: list[Trial] = []
     for t in trials:
-        run = RunDir(run_path_for(runs_dir, t.config))
         if is_complete(runs_dir, t.config):
             outcome.skipped.append(t.label)
             continue
-        same = None if run.metrics_path.exists() else find_same_run(runs_dir, t.config)
+        same = twin_of(runs_dir, t.config)
         if same is not None:
-            run.write_config(t.config.to_dict())
-            run.write_same_as(same, why="the same config apart from its method and variant names")
             outcome.skipped.append(t.label)
             log(f"same  {t.label} = {same.parent.name} seed {t.config.seed} (not run again)")
             continue

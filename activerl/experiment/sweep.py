@@ -46,6 +46,18 @@ def find_same_run(runs_dir: str | Path, cfg: ExperimentConfig) -> Path | None:
     return None
 
 
+def twin_of(runs_dir: str | Path, cfg: ExperimentConfig, record: bool = True) -> Path | None:
+    """For a run not begun: the complete run it would repeat exactly (`find_same_run`), recorded
+    in its directory as `same_as.json` when `record`; None for a begun run (it resumes) or one
+    without a twin."""
+    run = RunDir(run_path_for(runs_dir, cfg))
+    same = None if run.metrics_path.exists() else find_same_run(runs_dir, cfg)
+    if same is not None and record:
+        run.write_config(cfg.to_dict())
+        run.write_same_as(same, why="the same config apart from its method and variant names")
+    return same
+
+
 def add_sweep_arguments(parser: argparse.ArgumentParser, runs_dir: str) -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--tasks", nargs="*", default=None, help="restrict to these tasks")
@@ -69,13 +81,9 @@ def run_sweep(configs: list[ExperimentConfig], runs_dir: str | Path, time_budget
             if dry_run:
                 log(f"done  {label}")
             continue
-        run = RunDir(run_path_for(runs_dir, cfg))
-        same = None if run.metrics_path.exists() else find_same_run(runs_dir, cfg)  # begun: resume it
+        same = twin_of(runs_dir, cfg, record=not dry_run)
         if same is not None:
             log(f"same  {label} = {same.parent.name} seed {cfg.seed} (not run again)")
-            if not dry_run:
-                run.write_config(cfg.to_dict())
-                run.write_same_as(same, why="the same config apart from its method and variant names")
             continue
         if dry_run:
             log(f"todo  {label}")
