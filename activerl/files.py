@@ -58,14 +58,22 @@ def atomic_write_with(path: str | os.PathLike, write: Callable[[Path], None]) ->
             tmp.unlink()
 
 
+class LockBusyError(RuntimeError):
+    """A `file_lock(..., wait=False)` found the lock held by another process."""
+
+
 @contextmanager
-def file_lock(path: str | os.PathLike) -> Iterator[None]:
+def file_lock(path: str | os.PathLike, wait: bool = True, busy: str = "") -> Iterator[None]:
     """Hold an exclusive lock on the file `path` (created if missing) across processes; it is
-    released when the block ends or the process dies, even if killed. Blocks until it is free."""
+    released when the block ends or the process dies, even if killed. Blocks until it is free,
+    or with `wait=False` raises `LockBusyError` (saying `busy`) if another process holds it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a") as f:
-        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            raise LockBusyError(busy or f"{path} is locked by another process") from None
         try:
             yield
         finally:

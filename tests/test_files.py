@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from activerl.files import atomic_write_bytes, atomic_write_with
+from activerl.files import LockBusyError, atomic_write_bytes, atomic_write_with, file_lock
 
 
 def test_two_writers_of_one_file_do_not_collide(tmp_path):
@@ -35,3 +35,23 @@ def test_failed_write_leaves_no_file(tmp_path):
     assert not list(tmp_path.iterdir())
     atomic_write_bytes(path, b"whole")
     assert path.read_bytes() == b"whole" and len(list(tmp_path.iterdir())) == 1
+
+
+def test_a_held_lock_is_refused_without_waiting_by_another_process(tmp_path):
+    import subprocess
+    import sys
+
+    lock = tmp_path / "run" / ".lock"
+    holder = ("import sys, time; from activerl.files import file_lock\n"
+              "with file_lock(sys.argv[1]):\n    print('held', flush=True); time.sleep(60)")
+    proc = subprocess.Popen([sys.executable, "-c", holder, str(lock)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "held"
+        with pytest.raises(LockBusyError, match="in use here"):
+            with file_lock(lock, wait=False, busy="in use here"):
+                pass
+    finally:
+        proc.kill()
+        proc.wait()
+    with file_lock(lock, wait=False):  # released when its holder died
+        pass

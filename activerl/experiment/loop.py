@@ -427,6 +427,18 @@ def run_experiment(cfg: ExperimentConfig, runs_root: str | Path, resume: bool = 
     """Run (or resume) one experiment; returns its metrics lines. With `tensorboard`, epoch
     metrics also go to TensorBoard event files in the run's `tensorboard/` directory."""
     progress = progress or NullProgress()
+    root = run_path_for(Path(runs_root), cfg)
+    # one writer per run directory: a second process (say, a worker of a killed sweep still running
+    # while the sweep is started again) would interleave its epochs with ours
+    with file_lock(root / RUN_LOCK, wait=False,
+                   busy=f"{root} is being written by another process; wait for it or stop it"):
+        return _run_experiment(cfg, runs_root, resume, progress, tensorboard)
+
+
+RUN_LOCK = ".lock"
+
+
+def _run_experiment(cfg, runs_root, resume, progress, tensorboard) -> list[dict]:
     r = open_run(cfg, runs_root, resume)
     state, start_epoch, env_steps = start_state(r, resume, progress)
     if not r.method.collects:

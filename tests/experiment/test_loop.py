@@ -92,6 +92,17 @@ def test_existing_run_needs_resume_and_the_same_config(straight):
         run_experiment(other, root, resume=True)
 
 
+def test_a_run_directory_has_one_writer(straight):
+    cfg, root, _ = straight
+    from activerl.experiment.loop import RUN_LOCK
+    from activerl.files import LockBusyError, file_lock
+
+    with file_lock(run_path_for(root, cfg) / RUN_LOCK):  # as a live process writing it would
+        with pytest.raises(LockBusyError, match="another process"):
+            run_experiment(cfg, root, resume=True)
+    assert run_experiment(cfg, root, resume=True) == straight[2]  # free again: finished, read back
+
+
 def test_tensorboard_event_files(straight, tmp_path):
     cfg = tiny_config(epochs=1)
     run_experiment(cfg, tmp_path, tensorboard=True)

@@ -82,6 +82,29 @@ def test_trials_share_the_offline_phase_match_a_plain_run_and_a_failure_is_repor
     assert sorted(again.skipped) == sorted(t.label for t in trials) and not again.finished
 
 
+def kill_tree(proc):
+    """SIGKILL the driver and every process under it, and wait until all are gone. Ray's workers
+    are not all in the driver's process group, and one left alive would finish the trial on its
+    own before the second sweep looks at it."""
+    import psutil
+
+    try:
+        tree = [psutil.Process(proc.pid), *psutil.Process(proc.pid).children(recursive=True)]
+    except psutil.NoSuchProcess:
+        tree = []
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    for p in tree:
+        try:
+            p.kill()
+        except psutil.NoSuchProcess:
+            pass
+    proc.wait()
+    psutil.wait_procs(tree, timeout=30)
+
+
 def test_killed_sweep_resumes(grid, tmp_path):
     trials = load_grid(grid).trials
     active = next(t for t in trials if t.config.method == "active")
@@ -101,11 +124,7 @@ def test_killed_sweep_resumes(grid, tmp_path):
         else:
             pytest.fail("epoch 1 was not written in time")
     finally:
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)  # the driver and the local Ray it started
-        except ProcessLookupError:
-            pass
-        proc.wait()
+        kill_tree(proc)
     epochs = [json.loads(line)["epoch"] for line in metrics_path.read_text().splitlines() if line]
     assert epochs[-1] < active.config.epochs  # the kill left the trial unfinished
     result = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
