@@ -17,7 +17,12 @@ the south on `ser -> ses -> se` and meets the exits east, north, west, south in 
 Start states: `reset(options={"ego_start": {...}})` puts the ego on any lane position for that
 episode: `lane` (a lane index such as ("ee", "nx", 1)), `longitudinal`, `lateral`, `heading_offset`
 (rad, added to the lane's heading) and `speed`; `ring_waypoint(k)` gives the paper's 8 ring points.
-Without it the ego starts as highway-env's: south entry, s = 125 m on `ser`, 8 m/s.
+Without it the ego starts as highway-env's: south entry, s = 125 m on `ser`, 8 m/s; with
+`start_noise=True` that start is drawn from `START_NOISE` (the offline data's starts) with the
+env's seeded generator, after the other cars. Other cars spawned within `START_CLEARANCE` of the
+ego are removed (highway-env places them without looking where a custom start put the ego).
+
+`sim_state()` / `reset_to(state)` store and restore the whole scene (`activerl.tasks.roundabout_state`).
 """
 
 from __future__ import annotations
@@ -28,6 +33,9 @@ import gymnasium as gym
 import numpy as np
 from highway_env.envs.common.observation import ObservationType
 from highway_env.envs.roundabout_env import RoundaboutEnv
+
+from activerl.tasks.base import ResettableEnv
+from activerl.tasks.roundabout_state import NPC_CLASS, SceneCodec, check_state
 
 NEIGHBOURS = 5
 EGO_FEATURES = 7  # x, y, vx, vy, cos h, sin h, speed
@@ -57,6 +65,13 @@ RING_POINTS = 8  # the paper's candidate starts, equidistant on the ring
 DEFAULT_START = {"lane": ("ser", "ses", 0), "longitudinal": 125.0, "lateral": 0.0,
                  "heading_offset": 0.0, "speed": 8.0}
 START_KEYS = frozenset(DEFAULT_START)
+# The offline data's (and `start_noise=True`'s) south-entry starts: uniform ranges around the default.
+START_NOISE = {"longitudinal": (95.0, 125.0), "lateral": (-0.5, 0.5), "heading_offset": (-0.05, 0.05),
+               "speed": (6.0, 10.0)}
+START_CLEARANCE = 20.0  # [m]: other cars spawned nearer the ego than this are removed
+# RoundaboutEnv's reward settings: this env's own reward (the exits) never reads them.
+IGNORED_CONFIG = frozenset({"collision_reward", "high_speed_reward", "right_lane_reward",
+                            "lane_change_reward", "normalize_reward"})
 
 
 def ring_waypoint(k: int, lane: int = 1) -> dict:
@@ -111,27 +126,30 @@ class NearestVehiclesObservation(ObservationType):
         return obs
 
 
-class RoundaboutDrivingEnv(RoundaboutEnv):
+class RoundaboutDrivingEnv(RoundaboutEnv, ResettableEnv):
     """The roundabout task's MDP (see the module docstring).
 
-    traffic: spawn highway-env's IDM cars. config: further highway-env settings (keys of
-    `RoundaboutEnv.default_config()`; an unknown key raises instead of being ignored).
+    traffic: spawn highway-env's IDM cars. start_noise: draw the default south-entry start from
+    `START_NOISE`. config: further highway-env settings (keys of `RoundaboutEnv.default_config()`;
+    a key this env would ignore, unknown or one of its rewards', raises instead).
     minari_dataset_id: kept as `self.minari_dataset_id`, no effect on the MDP.
     """
 
     def __init__(self, traffic: bool = True, duration: float = 25.0, policy_frequency: int = 5,
-                 simulation_frequency: int = 15, neighbours: int = NEIGHBOURS, config: dict | None = None,
-                 minari_dataset_id: str | None = None, render_mode: str | None = None):
+                 simulation_frequency: int = 15, neighbours: int = NEIGHBOURS, start_noise: bool = False,
+                 config: dict | None = None, minari_dataset_id: str | None = None,
+                 render_mode: str | None = None):
         if simulation_frequency % policy_frequency:
             raise ValueError(f"roundabout: simulation_frequency {simulation_frequency} must be a multiple "
                              f"of policy_frequency {policy_frequency}")
         if not duration > 0:
             raise ValueError(f"roundabout: duration must be positive, got {duration}")
         self.traffic = bool(traffic)
+        self.start_noise = bool(start_noise)
         self.neighbours = int(neighbours)
         self.minari_dataset_id = minari_dataset_id
         self.horizon = int(round(duration * policy_frequency))
-        self._start = DEFAULT_START
+        self._start: dict | None = None  # this episode's ego_start; None: the default (noisy) one
         self.exit_taken: str | None = None
         self.off_road = False
         # Plain `dict.update` on purpose: highway-env 1.12's `utils.update_config` asserts that a
@@ -146,11 +164,20 @@ class RoundaboutDrivingEnv(RoundaboutEnv):
         if unknown:
             raise ValueError(f"roundabout: unknown highway-env config keys {sorted(unknown)} "
                              f"(highway-env would ignore them)")
+        ignored = set(config or {}) & IGNORED_CONFIG
+        if ignored:
+            raise ValueError(f"roundabout: config keys {sorted(ignored)} set highway-env's roundabout "
+                             f"reward, which this env replaces by the exit rewards (they would be ignored)")
+        npc = (config or {}).get("other_vehicles_type", f"{NPC_CLASS.__module__}.{NPC_CLASS.__name__}")
+        if npc != f"{NPC_CLASS.__module__}.{NPC_CLASS.__name__}":
+            raise ValueError(f"roundabout: config other_vehicles_type {npc!r} is not supported: sim_state "
+                             f"stores {NPC_CLASS.__module__}.{NPC_CLASS.__name__} cars only")
         fixed = set(config or {}) & (set(settings) | {"observation"})
         if fixed:
             raise ValueError(f"roundabout: config keys {sorted(fixed)} are set by the env's own arguments "
                              f"(action and observation are fixed)")
         super().__init__(config={**settings, **(config or {})}, render_mode=render_mode)
+        self._codec = SceneCodec()
 
     def define_spaces(self) -> None:
         super().define_spaces()
@@ -163,9 +190,36 @@ class RoundaboutDrivingEnv(RoundaboutEnv):
         if options:
             # highway-env's own `options["config"]` would persist into later episodes unchecked.
             raise ValueError(f"roundabout: unknown reset options {sorted(options)}; known: ['ego_start']")
-        self._start = DEFAULT_START if start is None else self._checked_start(start)
+        self._start = None if start is None else self._checked_start(start)
         self.exit_taken, self.off_road = None, False
         return super().reset(seed=seed)
+
+    def sim_state(self) -> np.ndarray:
+        """The whole scene as a float64 vector (layout: `activerl.tasks.roundabout_state`)."""
+        return self._codec.encode(self)
+
+    def reset_to(self, sim_state, restart_clock: bool = True) -> tuple[np.ndarray, dict]:
+        """Put the env in the scene `sim_state` (from `sim_state()`); returns `(observation, info)`.
+
+        restart_clock: start a new episode there, with the full horizon ahead (the `ResettableEnv`
+        contract), as the active method does; False keeps the stored clock, so that the stored
+        trajectory is replayed exactly, its truncation included."""
+        frames = self.config["simulation_frequency"] // self.config["policy_frequency"]
+        s = check_state(sim_state, self.horizon * frames)
+        scene = self.road
+        self._make_road()
+        try:
+            self.road.vehicles = self._codec.restore(self, s)
+        except ValueError:
+            self.road = scene  # a refused state leaves the env as it was
+            raise
+        self.vehicle = self.road.vehicles[0]
+        self.steps, self.time = (0, 0) if restart_clock else (int(s[0]), float(s[1]))
+        self.done = False
+        self.exit_taken, self.off_road = None, False
+        self.define_spaces()  # links the observation and the action to the restored ego
+        obs = self.observation_type.observe()
+        return obs, self._info(obs)
 
     def _checked_start(self, start: dict) -> dict:
         if not isinstance(start, dict):
@@ -200,12 +254,19 @@ class RoundaboutDrivingEnv(RoundaboutEnv):
         # replaces it at index 0, and without traffic the NPCs go.
         super()._make_vehicles()
         start = self._start
+        if start is None:
+            start = dict(DEFAULT_START)
+            if self.start_noise:  # drawn after the NPCs, so they are the same as without noise
+                start.update({key: float(self.np_random.uniform(lo, hi))
+                              for key, (lo, hi) in START_NOISE.items()})
         lane = self.road.network.get_lane(start["lane"])
         s = start["longitudinal"]
         ego = self.action_type.vehicle_class(
             self.road, lane.position(s, start["lateral"]),
             heading=lane.heading_at(s) + start["heading_offset"], speed=start["speed"])
-        self.road.vehicles = [ego] + (self.road.vehicles[1:] if self.traffic else [])
+        others = [v for v in self.road.vehicles[1:]
+                  if np.linalg.norm(v.position - ego.position) >= START_CLEARANCE] if self.traffic else []
+        self.road.vehicles = [ego] + others
         self.vehicle = ego
 
     def step(self, action):
