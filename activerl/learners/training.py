@@ -27,6 +27,7 @@ import functools
 from collections.abc import Callable
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import optax
 
@@ -51,6 +52,37 @@ def make_train(update: Callable) -> Callable:
 
     train.__doc__ = f"`n_steps` calls of `{update.__module__}.update` in one lax.scan (see training.py)."
     return train
+
+
+# Integer counters of a learner state that every seed of a vmapped run shares (they start equal
+# and all seeds take the same number of updates).
+SHARED_COUNTERS = ("step", "finetune_start", "finetune_steps")
+
+
+def vmap_seeds(fn: Callable, in_axes=0) -> Callable:
+    """`jax.jit(jax.vmap(fn, in_axes))` over seeds whose first argument is a stacked learner state,
+    with the state's counters (`SHARED_COUNTERS`) passed unbatched: under a plain vmap the step
+    counter is batched, so a delayed update's `lax.cond` on it (TD3+BC's actor) becomes a select
+    that computes the skipped branch on every step; with one shared counter it stays a cond.
+    Returns `(states, rest)` with the counters broadcast back to the seed axis. The seeds' counters
+    must be equal (they are when the states come from one vmapped `init` and share each call)."""
+    axes = in_axes if isinstance(in_axes, tuple) else None
+
+    def counters_of(states):
+        return [f for f in SHARED_COUNTERS if hasattr(states, f)]
+
+    @jax.jit
+    def run(states, *args):
+        n = jax.tree_util.tree_leaves(states)[0].shape[0]
+        names = counters_of(states)
+        shared = states.replace(**{f: getattr(states, f)[0] for f in names})
+        state_axes = jax.tree_util.tree_map(lambda _: 0, shared).replace(**{f: None for f in names})
+        rest_axes = axes[1:] if axes is not None else (in_axes,) * len(args)
+        vmapped = jax.vmap(fn, in_axes=(state_axes, *rest_axes), out_axes=(state_axes, 0))
+        out, rest = vmapped(shared, *args)
+        return out.replace(**{f: jnp.broadcast_to(getattr(out, f), (n,)) for f in names}), rest
+
+    return run
 
 
 def mean_metrics(metrics: dict) -> dict[str, float]:

@@ -20,6 +20,7 @@ import pytest
 from activerl.datasets.replay_buffer import ReplayBuffer, sample_batch
 from activerl.datasets.transitions import DataSpec, Transitions
 from activerl.learners import get_learner
+from activerl.learners.training import vmap_seeds
 
 OBS_DIM, ACT_DIM, N = 3, 2, 64
 # Asymmetric bounds, so a learner that forgets to scale from unit actions fails the bounds check.
@@ -148,6 +149,11 @@ def check_learner(name: str, tmp_path) -> None:
     for i in range(2):
         single, _ = defn.train(defn.init(init_keys[i], spec, cfg), buffer, N_STEPS, train_keys[i])
         assert leaves_close(jax.tree_util.tree_map(lambda x, i=i: x[i], states), single), f"seed {i}"
+    # the same seeds with their step counters shared (training.vmap_seeds): the same result
+    shared, smetrics = vmap_seeds(lambda s, k: defn.train(s, buffer, N_STEPS, k))(
+        jax.vmap(functools.partial(defn.init, spec=spec, config=cfg))(init_keys), train_keys)
+    assert leaves_close(shared, states) and np.shape(shared.step) == (2,)
+    assert all(np.allclose(smetrics[k], vmetrics[k], rtol=1e-4, atol=1e-6) for k in vmetrics)
     defn.save(states, tmp_path / "seeds.ckpt")
     assert leaves_equal(defn.load(tmp_path / "seeds.ckpt"), states)
 

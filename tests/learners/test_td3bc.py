@@ -152,3 +152,26 @@ def test_critic_layer_norm_bounds_the_critic_against_input_scale():
     assert np.abs(q(normed, 1000.0)).max() < 2 * np.abs(q(normed, 1.0)).max() + 1.0
     state, metrics = td3bc.train(normed, buffer, 20, jax.random.PRNGKey(1))
     assert np.isfinite(np.asarray(metrics["critic/loss"])).all()
+
+
+def test_vmapped_seeds_keep_the_delayed_actor_a_cond():
+    """Under a plain vmap the actor's cond on a batched step counter becomes a select (the actor
+    computed on every step); `vmap_seeds` shares the counter, so the compiled loop keeps a cond."""
+    import functools
+
+    from activerl.learners.training import vmap_seeds
+
+    t = make_dataset()
+    spec, buffer = make_problem(t)
+    cfg = tiny_config("td3bc")
+    states = jax.vmap(functools.partial(td3bc.init, spec=spec, config=cfg))(jax.random.split(jax.random.PRNGKey(0), 2))
+    keys = jax.random.split(jax.random.PRNGKey(1), 2)
+
+    def train(s, k):
+        return td3bc.train(s, buffer, 4, k)
+
+    def conds(fn):
+        return str(jax.make_jaxpr(fn)(states, keys)).count(" cond[")
+
+    assert conds(vmap_seeds(train)) >= 1
+    assert conds(jax.vmap(train)) == 0
