@@ -118,15 +118,13 @@ def separate_critics_train(spec, cfg):
     stacked ensemble's one); otherwise the same update. Only for timing."""
     import functools
 
+    import flax.linen as nn
     import jax
     import jax.numpy as jnp
-    import optax
 
     from activerl.datasets.replay_buffer import sample_batch
     from activerl.learners import td3bc
     from activerl.learners.networks import Critic
-
-    import flax.linen as nn
 
     class TwoCritics(td3bc.CriticEnsemble):
         @nn.compact
@@ -135,7 +133,7 @@ def separate_critics_train(spec, cfg):
                   for i in range(self.n)]
             return jnp.stack(qs)
 
-    original = td3bc._critic
+
     td3bc._critic = lambda config: TwoCritics(config.hidden_dims, n=2)
     state = td3bc.init.__wrapped__(jax.random.PRNGKey(0), spec, cfg)
     update = td3bc.update.__wrapped__
@@ -147,7 +145,6 @@ def separate_critics_train(spec, cfg):
             return update(state, sample_batch(buffer, bk, cfg.batch_size), uk)
         return jax.lax.scan(step, state, jax.random.split(key, n_steps))
 
-    del original, optax
     return train, state
 
 

@@ -164,7 +164,8 @@ def test_vmapped_seeds_keep_the_delayed_actor_a_cond():
     t = make_dataset()
     spec, buffer = make_problem(t)
     cfg = tiny_config("td3bc")
-    states = jax.vmap(functools.partial(td3bc.init, spec=spec, config=cfg))(jax.random.split(jax.random.PRNGKey(0), 2))
+    init = functools.partial(td3bc.init, spec=spec, config=cfg)
+    states = jax.vmap(init)(jax.random.split(jax.random.PRNGKey(0), 2))
     keys = jax.random.split(jax.random.PRNGKey(1), 2)
 
     def train(s, k):
