@@ -133,7 +133,7 @@ def separate_critics_train(spec, cfg):
                   for i in range(self.n)]
             return jnp.stack(qs)
 
-
+    # td3bc builds its critic through `_critic` at trace time: this child process times the other one
     td3bc._critic = lambda config: TwoCritics(config.hidden_dims, n=2)
     state = td3bc.init.__wrapped__(jax.random.PRNGKey(0), spec, cfg)
     update = td3bc.update.__wrapped__
