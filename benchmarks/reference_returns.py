@@ -1,15 +1,20 @@
-"""Reference returns for maze2d normalised scores, measured on activerl's own envs.
+"""Reference returns for the maze2d and roundabout normalised scores, measured on activerl's own envs.
 
-D4RL's protocol: a uniform random policy and the noiseless waypoint expert (`MazeExpert`,
+maze2d, D4RL's protocol: a uniform random policy and the noiseless waypoint expert (`MazeExpert`,
 goal = the task goal), each over many episodes with the evaluation reset, full horizon.
-Writes `activerl/tasks/reference_returns.json` (read by `Task.reference_returns`).
+roundabout: a uniform random policy (0) and the route expert to the west exit (100), from the
+task's evaluation reset (the south entry, as the data's starts, in traffic), to the episode's end.
+Writes `activerl/tasks/reference_returns.json` (read by `Task.reference_returns`); a family not
+measured in this run keeps its entry from the file.
 
-    python benchmarks/reference_returns.py --episodes 100
+    python benchmarks/reference_returns.py --episodes 100 --families maze2d
+    python benchmarks/reference_returns.py --episodes 100 --families roundabout
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import shlex
 import sys
@@ -24,6 +29,10 @@ import tyro  # noqa: E402
 from activerl.files import atomic_write_json  # noqa: E402
 from activerl.tasks.maze2d import HORIZONS, Maze2dEnv  # noqa: E402
 from activerl.tasks.maze_expert import MazeExpert  # noqa: E402
+from activerl.tasks.roundabout import RoundaboutTask  # noqa: E402
+from activerl.tasks.roundabout_env import START_NOISE  # noqa: E402
+from activerl.tasks.roundabout_expert import RouteExpert  # noqa: E402
+from activerl.tasks.roundabout_generator import outcome  # noqa: E402
 
 OUT = Path(__file__).resolve().parents[1] / "activerl" / "tasks" / "reference_returns.json"
 
@@ -33,6 +42,8 @@ class Args:
     episodes: int = 100  # episodes per policy and maze
     seed: int = 0  # seeds the resets (episode k uses seed + k) and the random policy
     mazes: tuple[str, ...] = ("umaze", "medium", "large")  # which mazes to measure
+    families: tuple[str, ...] = ("maze2d", "roundabout")  # which task families to measure
+    goal_exit: str = "west"  # roundabout: the exit of the expert that scores 100
     out: Path = OUT  # where the JSON goes
 
 
@@ -65,13 +76,69 @@ def measure(maze: str, episodes: int, seed: int) -> dict:
     return out
 
 
+def _summary(returns) -> dict:
+    r = np.asarray(returns, dtype=np.float64)
+    return {"mean": float(r.mean()), "std": float(r.std()), "episodes": len(r),
+            "sem": float(r.std(ddof=1) / np.sqrt(len(r))) if len(r) > 1 else 0.0,
+            "min": float(r.min()), "max": float(r.max())}
+
+
+def measure_roundabout(episodes: int, seed: int, goal_exit: str) -> dict:
+    """Random and goal-exit expert returns from the task's evaluation reset (episode k: seed + k),
+    each with how its episodes ended."""
+    env = RoundaboutTask().make_env()
+    rng = np.random.default_rng(seed)
+    out = {}
+    for name in ("random", "expert"):
+        returns, ends = [], {}
+        for k in range(episodes):
+            env.reset(seed=seed + k)
+            expert = RouteExpert(env, goal_exit)
+            expert.reset()
+            total = 0.0
+            while True:
+                action = rng.uniform(-1.0, 1.0, size=2) if name == "random" else expert.act()
+                _, reward, terminated, truncated, info = env.step(action)
+                total += reward
+                if terminated or truncated:
+                    break
+            returns.append(total)
+            ends[outcome(info)] = ends.get(outcome(info), 0) + 1
+        out[name] = {**_summary(returns), "outcomes": dict(sorted(ends.items()))}
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     args = tyro.cli(Args, args=argv)
     if args.episodes < 1:
         raise ValueError(f"Expect `episodes` to be positive, actually: {args.episodes}")
-    command = "python benchmarks/reference_returns.py " + " ".join(
-        shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
-    result = {"command": command.strip(), "protocol": (
+    unknown = set(args.families) - {"maze2d", "roundabout"}
+    if unknown:
+        raise ValueError(f"unknown families {sorted(unknown)}; known: maze2d, roundabout")
+    command = ("python benchmarks/reference_returns.py " + " ".join(
+        shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))).strip()
+    result = json.loads(args.out.read_text()) if args.out.is_file() else {}
+    if "roundabout" in args.families:
+        t0 = time.time()
+        result["roundabout"] = {"command": command, "protocol": (
+            f"roundabout evaluation reset: the ego on the south entry, its start uniform in {START_NOISE} "
+            f"(ser lane), highway-env's IDM traffic, horizon 125; random = uniform actions in [-1, 1]^2, "
+            f"expert = RouteExpert to the {args.goal_exit} exit"),
+            "horizon": RoundaboutTask().horizon,
+            **measure_roundabout(args.episodes, args.seed, args.goal_exit)}
+        for name, m in result["roundabout"].items():
+            if name in ("random", "expert"):
+                print(f"roundabout {name} {m['mean']:.3f} +- {m['std']:.3f} {m['outcomes']}")
+        print(f"({args.episodes} episodes each, {time.time() - t0:.0f} s)")
+    if "maze2d" in args.families:
+        result.update(_measure_mazes(args, command))
+    atomic_write_json(args.out, result)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _measure_mazes(args: Args, command: str) -> dict:
+    result = {"command": command, "protocol": (
         "D4RL maze2d evaluation: reset uniform over free cells incl. the goal cell, +-0.1 position, "
         "N(0, 0.1) velocity; reward 1 within 0.5 of the goal; full horizon; random = uniform "
         "actions in [-1, 1]^2, expert = noiseless waypoint controller (MazeExpert) to the goal"),
@@ -83,9 +150,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{maze:7s} random {m['random']['mean']:7.2f} +- {m['random']['std']:6.2f}   "
               f"expert {m['expert']['mean']:7.2f} +- {m['expert']['std']:6.2f}   "
               f"({args.episodes} episodes each, {time.time() - t0:.0f} s)")
-    atomic_write_json(args.out, result)
-    print(f"wrote {args.out}")
-    return 0
+    return result
 
 
 if __name__ == "__main__":

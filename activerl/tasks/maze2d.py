@@ -16,9 +16,6 @@ Datasets (Minari, under `activerl.datasets.cache.minari_root()`):
 
 from __future__ import annotations
 
-import functools
-import importlib.resources
-import json
 from pathlib import Path
 
 import gymnasium as gym
@@ -33,6 +30,8 @@ from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
 from activerl.tasks.maze_generator import GOAL_RADIUS, d4rl_reset_state, generate_maze2d
 from activerl.tasks.maze_layouts import LAYOUTS, PRUNE_REGIONS, MazeLayout, PruneRegion
 from activerl.tasks.point_mass import SIM_DIM, PointMassSim, ball_in_wall, wall_distance
+from activerl.tasks.scores import REFERENCE_RETURNS_FILE
+from activerl.tasks.scores import reference_file as _reference_file
 
 HORIZONS = {"umaze": 300, "medium": 600, "large": 800}  # D4RL maze2d v1
 DATASET_SIZES = {"umaze": 1_000_000, "medium": 2_000_000, "large": 4_000_000}  # D4RL maze2d v1
@@ -42,7 +41,6 @@ D4RL_REFERENCE_RETURNS = {  # d4rl/infos.py, maze2d-*-v1 (random, expert)
     "large": (6.7, 273.99),
 }
 GENERATOR_VERSION = 1  # bump when the generator's output for a seed changes
-REFERENCE_RETURNS_FILE = "reference_returns.json"
 
 
 class Maze2dEnv(ResettableEnv):
@@ -118,14 +116,6 @@ class Maze2dEnv(ResettableEnv):
         return gym.envs.registration.EnvSpec(
             id=f"activerl/Maze2d-{self.maze}-v0", entry_point="activerl.tasks.maze2d:Maze2dEnv",
             kwargs={"maze": self.maze, "horizon": self.horizon})
-
-
-@functools.lru_cache(maxsize=1)
-def _reference_file() -> dict:
-    path = importlib.resources.files("activerl.tasks") / REFERENCE_RETURNS_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} is missing; run `python benchmarks/reference_returns.py`")
-    return json.loads(path.read_text())
 
 
 class Maze2dTask(Task):

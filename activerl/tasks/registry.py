@@ -3,6 +3,7 @@
 Names: `maze2d-{umaze,medium,large}` (full data) and `maze2d-{umaze,medium,large}-{easy,medium,hard}`
 (pruned). The paper's three are maze2d-medium-easy, maze2d-large-easy and maze2d-large-hard.
 Locomotion: `{halfcheetah,hopper,walker2d}-{random,medium}` and their 30% subsamples `...-30`.
+Driving: `roundabout` (highway-env's roundabout as the paper's CARLA one).
 
 Gymnasium and Minari. Importing `activerl` (or `activerl.tasks`) registers every task's
 environment as `activerl/<task>-v0`, and its spec's `kwargs["minari_dataset_id"]` names the
@@ -113,7 +114,17 @@ for _env in ("halfcheetah", "hopper", "walker2d"):
                      "activerl.tasks.locomotion_env:LocomotionEnv", {"env": _env})
 
 
-# The roundabout's environment alone, before its task (dataset, references) exists; the task
-# `roundabout` will register `activerl/roundabout-v0` through `register` as the others do.
+def _roundabout_factory(num_samples: int | None, seed: int) -> Task:
+    from activerl.tasks.roundabout import RoundaboutTask
+
+    return RoundaboutTask(num_samples=num_samples, seed=seed)
+
+
+# The task's MDP; kept in step with activerl.tasks.roundabout.ENV_KWARGS (a test checks).
+register("roundabout", _roundabout_factory, "activerl.tasks.roundabout_env:RoundaboutDrivingEnv",
+         {"traffic": True, "start_noise": True})
+
+# The roundabout's raw environment, with highway-env's fixed south-entry start and every argument
+# free (traffic, duration, config, ...).
 ROUNDABOUT_ENV_ID = f"{GYM_NAMESPACE}/roundabout-env-v0"
 gym.register(id=ROUNDABOUT_ENV_ID, entry_point="activerl.tasks.roundabout_env:RoundaboutDrivingEnv")

@@ -146,6 +146,9 @@ class RoundaboutDrivingEnv(RoundaboutEnv, ResettableEnv):
             raise ValueError(f"roundabout: duration must be positive, got {duration}")
         self.traffic = bool(traffic)
         self.start_noise = bool(start_noise)
+        self._kwargs = {"traffic": self.traffic, "duration": duration, "policy_frequency": policy_frequency,
+                        "simulation_frequency": simulation_frequency, "neighbours": neighbours,
+                        "start_noise": self.start_noise, "config": dict(config or {})}
         self.neighbours = int(neighbours)
         self.minari_dataset_id = minari_dataset_id
         self.horizon = int(round(duration * policy_frequency))
@@ -193,6 +196,12 @@ class RoundaboutDrivingEnv(RoundaboutEnv, ResettableEnv):
         self._start = None if start is None else self._checked_start(start)
         self.exit_taken, self.off_road = None, False
         return super().reset(seed=seed)
+
+    def env_spec(self) -> gym.envs.registration.EnvSpec:
+        """How Minari (and `gym.make`) rebuilds this env."""
+        return gym.envs.registration.EnvSpec(
+            id="activerl/RoundaboutDriving-v0",
+            entry_point="activerl.tasks.roundabout_env:RoundaboutDrivingEnv", kwargs=dict(self._kwargs))
 
     def sim_state(self) -> np.ndarray:
         """The whole scene as a float64 vector (layout: `activerl.tasks.roundabout_state`)."""

@@ -20,7 +20,7 @@ UNBOUNDED_OBSERVATIONS = "A Box observation space m"
 
 def test_every_task_is_registered_with_its_dataset_id():
     names = task_names()
-    assert len(names) == 24
+    assert len(names) == 25
     for name in names:
         spec = gym.spec(gym_id(name))
         assert spec.id == f"activerl/{name}-v0"
@@ -29,7 +29,8 @@ def test_every_task_is_registered_with_its_dataset_id():
         assert spec.max_episode_steps is None  # the env truncates at its horizon itself
 
 
-@pytest.mark.parametrize("name", ["maze2d-large-hard", "hopper-medium-30", "halfcheetah-random"])
+@pytest.mark.parametrize("name", ["maze2d-large-hard", "hopper-medium-30", "halfcheetah-random",
+                                  "roundabout"])
 def test_gym_make_steps_as_make_env(name):
     task = get_task(name)
     env, own = gym.make(gym_id(name)), task.make_env()
@@ -56,7 +57,7 @@ def test_gym_make_truncates_at_the_horizon():
     assert truncations == [False] * 299 + [True]
 
 
-@pytest.mark.parametrize("name", ["maze2d-medium-easy", "walker2d-medium-30"])
+@pytest.mark.parametrize("name", ["maze2d-medium-easy", "walker2d-medium-30", "roundabout"])
 def test_check_env_passes(name):
     env = gym.make(gym_id(name)).unwrapped
     with warnings.catch_warnings(record=True) as caught:

@@ -1,0 +1,174 @@
+"""The roundabout task: the paper's CARLA roundabout on highway-env (`activerl.tasks.roundabout_env`).
+
+The MDP: `RoundaboutDrivingEnv(traffic=True, start_noise=True)`: the ego enters from the south
+(its start drawn as the data's, `START_NOISE`), IDM traffic, exits east +1, north 0, west +5,
+horizon 125 policy steps (25 s at 5 Hz). `reset_to` restores a whole scene, the ego and every car
+(`activerl.tasks.roundabout_state`).
+
+Data (Minari, under `activerl.datasets.cache.minari_root()`): `activerl/roundabout-v0`, 500,000
+transitions of the route expert alternating the north and east exits, seed 0
+(`activerl.tasks.roundabout_generator`); `activerl/roundabout-n<N>-s<S>-v0` for another size or
+seed. It never takes the west exit.
+
+rho-hat (`candidate_pool`): the paper's 8 points equidistant on the ring (`ring_waypoint(k)`, outer
+lane), the ego there at the expert's cruising speed facing along the ring, the other cars spawned
+as at a reset (those within `START_CLEARANCE` of the ego removed); `CANDIDATE_DRAWS` seeded traffic
+draws per point, each a one-step episode (a zero action) from that start.
+
+Normalised score: 100 (R - R_random) / (R_expert - R_random), with R_random a uniform random policy
+and R_expert the route expert to the west exit, both from the evaluation starts (the env's reset),
+measured by `benchmarks/reference_returns.py` into `reference_returns.json`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from activerl.datasets import minari_io
+from activerl.datasets.cache import minari_root
+from activerl.datasets.transitions import Transitions
+from activerl.tasks.base import ReferenceReturns, Task
+from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
+from activerl.tasks.roundabout_env import OBS_DIM, RING_POINTS, RoundaboutDrivingEnv, ring_waypoint
+from activerl.tasks.roundabout_expert import CRUISE_SPEED
+from activerl.tasks.roundabout_generator import DATA_EXITS, GENERATOR_VERSION, generate_roundabout
+from activerl.tasks.roundabout_state import HEADER_DIM, STATE_DIM
+from activerl.tasks.scores import REFERENCE_RETURNS_FILE, reference_file
+
+DATASET_SIZE = 500_000  # the paper's CARLA data
+CANDIDATE_DRAWS = 8  # traffic draws per ring point in rho-hat
+ENV_KWARGS = {"traffic": True, "start_noise": True}  # the task's MDP (also its Gymnasium spec)
+
+
+class RoundaboutTask(Task):
+    name = "roundabout"
+    family = "roundabout"
+    obs_dim = OBS_DIM
+    act_dim = 2
+    sim_dim = STATE_DIM
+
+    def __init__(self, num_samples: int | None = None, seed: int = 0, data_root: str | Path | None = None):
+        self.num_samples = DATASET_SIZE if num_samples is None else int(num_samples)
+        if self.num_samples <= 0:
+            raise ValueError(f"Expect `num_samples` to be positive, actually: {num_samples}")
+        self.seed = int(seed)
+        self.horizon = self.make_env().horizon
+        self._data_root = None if data_root is None else Path(data_root)
+        self._full: Transitions | None = None
+        self._pool: Transitions | None = None
+        self._summary: dict | None = None
+
+    # --- environment ---
+    def make_env(self, seed: int | None = None) -> RoundaboutDrivingEnv:
+        env = RoundaboutDrivingEnv(**ENV_KWARGS)
+        if seed is not None:
+            env.reset(seed=seed)
+            env.action_space.seed(seed)
+        return env
+
+    # --- datasets ---
+    @property
+    def data_root(self) -> Path:
+        return minari_root() if self._data_root is None else self._data_root
+
+    @property
+    def full_dataset_id(self) -> str:
+        return f"activerl/roundabout{size_seed_suffix(self.num_samples, DATASET_SIZE, self.seed)}-v0"
+
+    @property
+    def dataset_id(self) -> str:
+        return self.full_dataset_id
+
+    def _generator_metadata(self) -> dict:
+        return {"generator": "activerl.tasks.roundabout_generator.generate_roundabout",
+                "generator_version": GENERATOR_VERSION, "exits": list(DATA_EXITS), "env_kwargs": ENV_KWARGS,
+                "horizon": self.horizon, "num_samples": self.num_samples, "seed": self.seed,
+                "state_dim": STATE_DIM}
+
+    def _generate(self, progress: bool) -> Transitions:
+        from activerl.progress import progress_for
+
+        with progress_for(self.name, progress) as p:
+            t, self._summary = generate_roundabout(self.num_samples, self.seed, DATA_EXITS,
+                                                   env=self.make_env(), progress=p)
+        return t
+
+    def _write(self, t: Transitions, dataset_id: str, metadata: dict) -> None:
+        env = self.make_env()
+        ref = self.reference_returns_or_none()
+        # The episodes' outcomes are a record, not a setting: kept beside the checked fields.
+        metadata = {**metadata, "episodes_run": self._summary} if self._summary else metadata
+        minari_io.write_minari(
+            t, dataset_id, self.data_root, observation_space=env.observation_space,
+            action_space=env.action_space, nq=HEADER_DIM, env_spec=env.env_spec(), metadata=metadata,
+            description=f"activerl roundabout: the route expert from the south entry to the "
+                        f"{' and '.join(DATA_EXITS)} exits, alternating, in IDM traffic on highway-env "
+                        f"({len(t)} transitions; infos/qpos + infos/qvel = the scene, "
+                        f"activerl.tasks.roundabout_state)",
+            ref_min_score=None if ref is None else ref.random,
+            ref_max_score=None if ref is None else ref.expert, overwrite=True)
+
+    def full_dataset(self, progress: bool = True) -> Transitions:
+        """The generated expert data (generated and written on first use)."""
+        if self._full is None:
+            self._full = load_or_generate(self.full_dataset_id, self.data_root, self._generator_metadata(),
+                                          self.name, lambda: self._generate(progress), self._write)
+        return self._full
+
+    def offline_dataset(self, progress: bool = True) -> Transitions:
+        return self.full_dataset(progress)
+
+    def candidate_pool(self) -> Transitions:
+        """The 8 ring points x `CANDIDATE_DRAWS` traffic draws (module docstring), row i = point
+        i // CANDIDATE_DRAWS; seeded by the task's seed, so the same for every run of a task."""
+        if self._pool is None:
+            self._pool = ring_candidates(self.make_env(), CANDIDATE_DRAWS, self.seed)
+        return self._pool
+
+    # --- scores ---
+    def reference_returns_or_none(self) -> ReferenceReturns | None:
+        try:
+            return self.reference_returns
+        except (FileNotFoundError, KeyError):
+            return None
+
+    @property
+    def reference_returns(self) -> ReferenceReturns:
+        data = reference_file()
+        if "roundabout" not in data:
+            raise KeyError(f"{REFERENCE_RETURNS_FILE} has no entry for the roundabout; run "
+                           f"`python benchmarks/reference_returns.py --families roundabout`")
+        entry = data["roundabout"]
+        return ReferenceReturns(random=float(entry["random"]["mean"]), expert=float(entry["expert"]["mean"]),
+                                source=entry["command"])
+
+    def describe(self) -> str:
+        cached = "cached" if minari_io.dataset_exists(self.dataset_id, self.data_root) else "not generated"
+        return (f"{self.name}: highway-env roundabout in traffic, horizon {self.horizon}, "
+                f"{self.num_samples:,} expert transitions to the {' / '.join(DATA_EXITS)} exits "
+                f"(seed {self.seed}), rho-hat the {RING_POINTS} ring points; {self.dataset_id} {cached}")
+
+
+def ring_candidates(env: RoundaboutDrivingEnv, draws: int, seed: int) -> Transitions:
+    """rho-hat's rows: for each ring point k and draw j, the env reset with the ego at point k
+    (speed `CRUISE_SPEED`) and traffic seeded by (seed, k, j), then one zero-action step."""
+    if draws <= 0:
+        raise ValueError(f"Expect `draws` to be positive, actually: {draws}")
+    seeds = np.random.SeedSequence(seed).generate_state(RING_POINTS * draws)
+    rows = []
+    for i in range(RING_POINTS * draws):
+        start = dict(ring_waypoint(i // draws), speed=CRUISE_SPEED)
+        obs, _ = env.reset(seed=int(seeds[i]), options={"ego_start": start})
+        sim = env.sim_state()
+        next_obs, reward, terminated, truncated, _ = env.step(np.zeros(2, np.float32))
+        rows.append((obs, next_obs, reward, terminated, sim))
+    n = len(rows)
+    obs, next_obs, rewards, terminals, sims = (np.array(c) for c in zip(*rows, strict=True))
+    return Transitions(
+        observations=obs.astype(np.float32), actions=np.zeros((n, 2), np.float32),
+        rewards=rewards.astype(np.float32), next_observations=next_obs.astype(np.float32),
+        terminals=terminals.astype(bool), timeouts=~terminals.astype(bool),
+        episode_ids=np.arange(n, dtype=np.int64), sim_states=sims.astype(np.float64),
+        source=f"<roundabout rho-hat: {RING_POINTS} ring points x {draws} traffic draws, seed {seed}>")
