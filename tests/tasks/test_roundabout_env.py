@@ -158,3 +158,22 @@ def test_bad_input_names_the_value():
         RoundaboutDrivingEnv(config={"vehicles_count": 10})
     with pytest.raises(ValueError, match="set by the env's own arguments"):
         RoundaboutDrivingEnv(config={"duration": 5})
+
+
+def test_a_start_off_the_ring_or_a_setting_highway_env_would_ignore_stops():
+    env = RoundaboutDrivingEnv(traffic=False)
+    with pytest.raises(ValueError, match="k must be an integer in"):
+        ring_waypoint(-1)
+    with pytest.raises(ValueError, match="the ring has lanes 0 and 1, got lane 2"):
+        ring_waypoint(0, lane=2)
+    with pytest.raises(ValueError, match=r"lateral 3.0 is off lane \('sx', 'se', 1\)"):
+        env.reset(options={"ego_start": dict(ring_waypoint(0), lateral=3.0)})
+    with pytest.raises(ValueError, match="speed 30.0 is outside"):
+        env.reset(options={"ego_start": dict(ring_waypoint(0), speed=30.0)})
+    # Keys RoundaboutEnv knows, but its reward, which this env replaces, is all that reads them.
+    for key in ("collision_reward", "high_speed_reward", "normalize_reward"):
+        with pytest.raises(ValueError, match=rf"\['{key}'\] set highway-env's roundabout reward"):
+            RoundaboutDrivingEnv(config={key: 1})
+    with pytest.raises(ValueError, match="other_vehicles_type 'highway_env.vehicle.behavior.LinearVehicle'"):
+        RoundaboutDrivingEnv(config={"other_vehicles_type": "highway_env.vehicle.behavior.LinearVehicle"})
+    RoundaboutDrivingEnv(traffic=False, config={"incoming_vehicle_destination": 1})  # one it does read
