@@ -63,62 +63,58 @@ def generate_roundabout(num_samples: int, seed: int, exits: tuple[str, ...] = DA
     env = RoundaboutDrivingEnv(traffic=True, start_noise=True) if env is None else env
     reset_rng = np.random.default_rng(np.random.SeedSequence(seed))
     horizon = env.horizon
-    obs_buf = np.empty((horizon + 1, OBS_DIM), np.float32)
-    act_buf = np.empty((horizon, 2), np.float32)
-    rew_buf = np.empty(horizon, np.float32)
-    sim_buf = np.empty((horizon, STATE_DIM), np.float64)
-    parts: list[dict[str, np.ndarray]] = []
+    # Rows of whole episodes, written in place; room for the last one to run past num_samples.
+    size = num_samples + horizon
+    obs = np.empty((size, OBS_DIM), np.float32)
+    next_obs = np.empty((size, OBS_DIM), np.float32)
+    actions = np.empty((size, 2), np.float32)
+    rewards = np.empty(size, np.float32)
+    sims = np.empty((size, STATE_DIM), np.float64)
+    terminals = np.zeros(size, bool)
+    timeouts = np.zeros(size, bool)
+    episode_ids = np.empty(size, np.int64)
     outcomes: dict[str, int] = {}
-    kept = 0
+    kept = episodes = 0
     if progress is not None:
         progress.phase(f"generating roundabout ({' / '.join(exits)} exits)", num_samples)
     while kept < num_samples:
-        k = len(parts)
-        obs_buf[0], _ = env.reset(seed=int(reset_rng.integers(2**31)))
+        k = episodes
+        o, _ = env.reset(seed=int(reset_rng.integers(2**31)))
         asked = exits[k % len(exits)]
         expert = RouteExpert(env, asked)
         expert.reset()
-        for t in range(horizon):
-            sim_buf[t] = env.sim_state()
-            act_buf[t] = expert.act()
-            obs_buf[t + 1], rew_buf[t], terminated, truncated, info = env.step(act_buf[t])
+        for t in range(kept, kept + horizon):
+            obs[t], sims[t] = o, env.sim_state()
+            actions[t] = expert.act()
+            o, rewards[t], terminated, truncated, info = env.step(actions[t])
+            next_obs[t] = o
             if terminated or truncated:
                 break
-        n = t + 1
+        terminals[t], timeouts[t] = terminated, not terminated
+        episode_ids[kept:t + 1] = k
+        episodes += 1
         ended = outcome(info)
         outcomes[ended] = outcomes.get(ended, 0) + 1
         if ended == FORBIDDEN_EXIT:
             raise ExpertDataError(f"roundabout data (seed {seed}): episode {k} (expert to the "
                                   f"{asked} exit) left by the {FORBIDDEN_EXIT} exit, which the "
                                   f"offline data must never show")
-        parts.append({"obs": obs_buf[:n + 1].copy(), "act": act_buf[:n].copy(), "rew": rew_buf[:n].copy(),
-                      "sim": sim_buf[:n].copy(), "terminated": bool(terminated)})
         if progress is not None:
-            progress.advance(min(n, num_samples - kept))
-        kept += n
-    episodes = len(parts)
+            progress.advance(min(t + 1, num_samples) - kept)
+        kept = t + 1
     crashed = outcomes.get("crashed", 0)
     if crashed >= MAX_CRASH_FRACTION * episodes:
         raise ExpertDataError(f"roundabout data (seed {seed}): the expert crashed in {crashed} of {episodes} "
                               f"episodes ({100 * crashed / episodes:.2f}%); the data needs fewer than "
                               f"{100 * MAX_CRASH_FRACTION:g}% (outcomes: {outcomes})")
 
-    lengths = np.array([len(p["act"]) for p in parts])
-    ends = [np.arange(n) == n - 1 for n in lengths]
-    terminals = np.concatenate([e & p["terminated"] for e, p in zip(ends, parts, strict=True)])
-    timeouts = np.concatenate([e & (not p["terminated"]) for e, p in zip(ends, parts, strict=True)])
-    s = slice(0, num_samples)
-    terminals, timeouts = terminals[s].copy(), timeouts[s].copy()
-    if not (terminals[-1] or timeouts[-1]):
-        timeouts[-1] = True  # the cut last episode
+    n = num_samples
+    if not (terminals[n - 1] or timeouts[n - 1]):
+        timeouts[n - 1] = True  # the cut last episode
     t = Transitions(
-        observations=np.concatenate([p["obs"][:-1] for p in parts])[s],
-        actions=np.concatenate([p["act"] for p in parts])[s],
-        rewards=np.concatenate([p["rew"] for p in parts])[s],
-        next_observations=np.concatenate([p["obs"][1:] for p in parts])[s],
-        terminals=terminals, timeouts=timeouts,
-        episode_ids=np.repeat(np.arange(episodes, dtype=np.int64), lengths)[s],
-        sim_states=np.concatenate([p["sim"] for p in parts])[s],
+        observations=obs[:n].copy(), actions=actions[:n].copy(), rewards=rewards[:n].copy(),
+        next_observations=next_obs[:n].copy(), terminals=terminals[:n].copy(), timeouts=timeouts[:n].copy(),
+        episode_ids=episode_ids[:n].copy(), sim_states=sims[:n].copy(),
         source=f"<generated roundabout, {num_samples} samples, seed {seed}>",
     )
     summary = {"episodes": episodes, "outcomes": dict(sorted(outcomes.items())),
