@@ -32,10 +32,10 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_
 OBS, ACT, N_DATA, BATCH, HIDDEN = 17, 6, 100_000, 256, 256
 
 
-def synthetic(seed: int = 0):
+def synthetic(seed: int = 0, obs_dim: int = OBS, act_dim: int = ACT):
     rng = np.random.default_rng(seed)
-    obs = rng.normal(size=(N_DATA, OBS)).astype(np.float32)
-    return dict(observations=obs, actions=np.tanh(rng.normal(size=(N_DATA, ACT))).astype(np.float32),
+    obs = rng.normal(size=(N_DATA, obs_dim)).astype(np.float32)
+    return dict(observations=obs, actions=np.tanh(rng.normal(size=(N_DATA, act_dim))).astype(np.float32),
                 rewards=rng.normal(size=N_DATA).astype(np.float32),
                 next_observations=(obs + 0.1 * rng.normal(size=obs.shape)).astype(np.float32),
                 terminals=rng.random(N_DATA) < 0.01)
@@ -44,7 +44,7 @@ def synthetic(seed: int = 0):
 # --- Ours (JAX) ---
 
 
-def bench_ours(name: str, steps: int, data: dict) -> float:
+def bench_ours(name: str, steps: int, data: dict, **overrides) -> float:
     import jax
 
     from activerl.datasets.replay_buffer import ReplayBuffer
@@ -54,7 +54,8 @@ def bench_ours(name: str, steps: int, data: dict) -> float:
     t = Transitions(**data, timeouts=np.zeros(N_DATA, bool), episode_ids=np.zeros(N_DATA, np.int64))
     spec, buffer = DataSpec.from_transitions(t), ReplayBuffer.from_transitions(t).arrays()
     defn = get_learner(name)
-    cfg = dataclasses.replace(defn.config_cls(), hidden_dims=(HIDDEN, HIDDEN), batch_size=BATCH)
+    cfg = dataclasses.replace(defn.config_cls(), **{"hidden_dims": (HIDDEN, HIDDEN), "batch_size": BATCH,
+                                                   **overrides})
     state = defn.init(jax.random.PRNGKey(0), spec, cfg)
     state, _ = defn.train(state, buffer, steps, jax.random.PRNGKey(1))  # warm-up: compiles
     jax.block_until_ready(state)
@@ -196,13 +197,86 @@ def bench_d3rlpy(algo: str, steps: int, data: dict) -> float:
     return steps / (time.perf_counter() - start)
 
 
+# --- CQL settings (issue "roundabout": the roundabout's 42-dim observation, 2-dim action) ---
+
+ROUNDABOUT_OBS, ROUNDABOUT_ACT = 42, 2
+
+
+def parse_cql_setting(text: str) -> dict:
+    """"N_ACTIONS:HIDDEN" (e.g. "10:256") -> CQLConfig overrides."""
+    try:
+        n, hidden = (int(x) for x in text.split(":"))
+    except ValueError:
+        raise SystemExit(f"--cql-settings {text!r}: expect N_ACTIONS:HIDDEN, e.g. 10:256") from None
+    if n <= 0 or hidden <= 0:
+        raise SystemExit(f"--cql-settings {text!r}: both numbers must be positive")
+    return {"cql_n_actions": n, "hidden_dims": (hidden, hidden)}
+
+
+def bench_d3rlpy_cql(steps: int, data: dict, **overrides) -> float:
+    """d3rlpy's CQL built by `d3rlpy_peer.make_algo` from the same config as ours."""
+    import d3rlpy
+    from d3rlpy.dataset import MDPDataset
+
+    from activerl.datasets.transitions import DataSpec, Transitions
+    from activerl.learners import d3rlpy_peer
+    from activerl.learners.cql import CQLConfig
+
+    n = len(data["rewards"])
+    t = Transitions(**data, timeouts=np.zeros(n, bool), episode_ids=np.zeros(n, np.int64))
+    spec = DataSpec.from_transitions(t)
+    cfg = CQLConfig(**{"batch_size": BATCH, **overrides})
+    algo = d3rlpy_peer.make_algo("cql", cfg, spec)
+    timeouts = np.zeros(n, bool)
+    timeouts[999::1000] = True
+    timeouts &= ~data["terminals"]
+    timeouts[-1] = not data["terminals"][-1]
+    dataset = MDPDataset(data["observations"], data["actions"], data["rewards"],
+                         data["terminals"].astype(np.float32), timeouts=timeouts)
+    buffer = d3rlpy.dataset.ReplayBuffer(d3rlpy.dataset.InfiniteBuffer(), episodes=dataset.episodes)
+    for _ in range(5):
+        algo.update(buffer.sample_transition_batch(BATCH))
+    start = time.perf_counter()
+    for _ in range(steps):
+        algo.update(buffer.sample_transition_batch(BATCH))
+    return steps / (time.perf_counter() - start)
+
+
+def cql_settings_table(settings: list[str], steps: int, torch_steps: int, peers: bool) -> None:
+    data = synthetic(obs_dim=ROUNDABOUT_OBS, act_dim=ROUNDABOUT_ACT)
+    print(f"\nCQL settings at obs {ROUNDABOUT_OBS}, act {ROUNDABOUT_ACT}, batch {BATCH} "
+          "(sampled actions per proposal : hidden width):")
+    print("| setting | ours updates/s | d3rlpy updates/s | ours / d3rlpy |")
+    print("|---|---|---|---|")
+    for text in settings:
+        overrides = parse_cql_setting(text)
+        ours = bench_ours("cql", steps, data, **overrides)
+        theirs = bench_d3rlpy_cql(torch_steps, data, **overrides) if peers else float("nan")
+        ratio = f"{ours / theirs:.2f}x" if peers else "-"
+        print(f"| {text} | {ours:.1f} | {theirs:.1f} | {ratio} |", flush=True)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--steps", type=int, default=2000, help="timed steps per JAX learner")
     p.add_argument("--torch-steps", type=int, default=500, help="timed steps per PyTorch learner")
     p.add_argument("--flops-per-cycle", type=int, default=64, help="per core; AVX-512, 2 FMA units: 64")
     p.add_argument("--skip-peers", action="store_true", help="only our JAX learners")
+    p.add_argument("--cql-settings", nargs="*", default=[], metavar="N:H",
+                   help="also time CQL with N sampled actions per proposal and HxH networks at the "
+                        "roundabout's shapes, ours and d3rlpy's, e.g. 10:256 4:256 4:128")
+    p.add_argument("--only-cql-settings", action="store_true", help="skip the main table")
     args = p.parse_args()
+    peers_installed = True
+    try:
+        import d3rlpy  # noqa: F401
+        import torch  # noqa: F401
+    except ImportError:
+        peers_installed = False
+    if args.only_cql_settings:
+        cql_settings_table(args.cql_settings, max(args.steps // 4, 1), max(args.torch_steps // 4, 1),
+                           peers_installed and not args.skip_peers)
+        return
     data = synthetic()
     rates: dict[str, float] = {}
     for name in ("td3bc", "iql", "cql"):
@@ -235,6 +309,9 @@ def main() -> None:
         print(f"ours {name}: {flops / 1e9:.3f} GFLOP/step -> {achieved / 1e9:.1f} GFLOP/s = "
               f"{100 * achieved / measured:.0f}% of the measured matmul rate, "
               f"{100 * achieved / peak:.1f}% of the nominal peak")
+    if args.cql_settings:
+        cql_settings_table(args.cql_settings, max(args.steps // 4, 1), max(args.torch_steps // 4, 1),
+                           peers_installed and not args.skip_peers)
 
 
 if __name__ == "__main__":
