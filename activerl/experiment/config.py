@@ -266,6 +266,7 @@ def make_config(task: str, method: str, learner: str | None = None, seed: int = 
     if missing:
         raise ValueError(f"method {method!r} sets learner field(s) {missing}, which learner {learner!r} "
                          f"has not (`learner`); use one that has, e.g. td3bc")
+    family_learner = dict(preset.learner_config) if learner == preset.learner else {}
     x = p.steps_per_epoch if p.steps_per_epoch is not None else preset.steps_per_epoch
     steps_per_epoch = overrides.get("steps_per_epoch", x)
     learner_steps = (y_table[learner] if m.updates_per_transition is None
@@ -277,7 +278,8 @@ def make_config(task: str, method: str, learner: str | None = None, seed: int = 
         model=model_name, model_fit_steps=p.model_fit_steps, model_refit_steps=p.model_refit_steps,
         refit_recent_fraction=p.refit_recent_fraction, eval_episodes=p.eval_episodes,
         agent=make_agent_config(m, preset.agent_defaults(ldef.stochastic), **(agent_overrides or {})),
-        learner_config=ldef.config_cls(**{**dict(m.learner_defaults), **(learner_overrides or {})}),
+        learner_config=ldef.config_cls(**{**family_learner, **dict(m.learner_defaults),
+                                          **(learner_overrides or {})}),
         model_config=mdef.config_cls(**model_params),
     )
     unknown = set(overrides) - set(fields) - {"num_samples", "dataset_seed", "train_chunk",

@@ -36,6 +36,10 @@ class FamilyPreset:
     # epsilon and beta for a stochastic actor (IQL): "no noise, the policy's own samples" (appendix)
     stochastic_epsilon: float = 0.3
     stochastic_noise_scale: float = 0.0
+    # fields of the family's learner config that differ from the learner's defaults (applied when a
+    # run uses the family's learner; a method's and the user's overrides come on top)
+    learner_config: types.MappingProxyType = dataclasses.field(
+        default_factory=lambda: types.MappingProxyType({}))
 
     def __post_init__(self):
         in_closed(self, "epsilon", 0.0, 1.0)

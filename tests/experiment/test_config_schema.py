@@ -60,3 +60,18 @@ def test_schema_errors_name_the_source_and_the_field():
     bad_agent = {**d, "agent": {**d["agent"], "exploration": {**d["agent"]["exploration"], "epsilon": 3.0}}}
     with pytest.raises(ValueError, match="run.json: Expect `ExplorationConfig.epsilon` in"):
         ExperimentConfig.from_dict(bad_agent, source="run.json")
+
+
+def test_a_family_preset_sets_its_learners_fields_under_the_method_and_the_user(monkeypatch):
+    import dataclasses
+    import types
+
+    from activerl.experiment import presets
+
+    maze = presets.FAMILY_PRESETS["maze2d"]
+    tuned = dataclasses.replace(maze, learner_config=types.MappingProxyType({"alpha": 1.5, "tau": 0.01}))
+    monkeypatch.setitem(presets.FAMILY_PRESETS, "maze2d", tuned)
+    cfg = make_config("maze2d-medium-easy", "active", learner_overrides={"tau": 0.02})
+    assert (cfg.learner_config.alpha, cfg.learner_config.tau) == (1.5, 0.02)  # the user's wins
+    other = make_config("maze2d-medium-easy", "active", learner="iql")  # not the family's learner
+    assert other.learner_config.tau == type(other.learner_config)().tau
