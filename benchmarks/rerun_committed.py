@@ -19,10 +19,12 @@ import json
 import sys
 from pathlib import Path
 
+from activerl.experiment.run_dir import without_wall_clock
+
 
 def comparable(path: Path) -> list[dict]:
     lines = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-    return [{k: v for k, v in line.items() if not k.startswith("wall_")} for line in lines]
+    return without_wall_clock(lines)
 
 
 def compare(committed: Path, rerun: Path) -> bool:

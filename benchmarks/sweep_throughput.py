@@ -26,7 +26,7 @@ from pathlib import Path
 
 from activerl.experiment.grid import load_grid
 from activerl.experiment.ray_sweep import WORKER_ENV, shared_key
-from activerl.experiment.run_dir import RunDir, run_path_for
+from activerl.experiment.run_dir import RunDir, run_path_for, without_wall_clock
 from activerl.machine import machine_record
 
 HERE = Path(__file__).parent
@@ -38,8 +38,8 @@ def learner_updates(trials) -> int:
 
 
 def comparable(runs_dir: Path, trials) -> dict:
-    return {t.label: [{k: v for k, v in line.items() if not k.startswith("wall_")}
-                      for line in RunDir(run_path_for(runs_dir, t.config)).read_metrics()] for t in trials}
+    return {t.label: without_wall_clock(RunDir(run_path_for(runs_dir, t.config)).read_metrics())
+            for t in trials}
 
 
 def main() -> int:

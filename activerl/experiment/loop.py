@@ -49,7 +49,13 @@ from activerl.datasets.transitions import DataSpec, Transitions
 from activerl.experiment.config import ExperimentConfig
 from activerl.experiment.evaluation import Episodes, evaluate_episodes
 from activerl.experiment.methods import get_method
-from activerl.experiment.run_dir import OFFLINE_MACHINE_FILE, RunDir, offline_path, run_path_for
+from activerl.experiment.run_dir import (
+    OFFLINE_MACHINE_FILE,
+    RunDir,
+    offline_path,
+    run_path_for,
+    without_wall_clock,
+)
 from activerl.files import atomic_write_json, file_lock, read_json
 from activerl.learners.protocol import get_learner
 from activerl.learners.td3bc import TD3BCConfig
@@ -344,8 +350,7 @@ def start_state(r: _Run, resume: bool, progress) -> tuple[AgentState, int, int]:
     else:
         buffer = ReplayBuffer.from_transitions(r.offline, extra_capacity=cfg.total_budget)
         start_epoch, env_steps = 0, 0
-        r.dir.write_metrics([{"epoch": 0, "env_steps": 0, **{k: v for k, v in offline_eval.items()
-                                                             if not k.startswith("wall_")}}])
+        r.dir.write_metrics([{"epoch": 0, "env_steps": 0, **without_wall_clock([offline_eval])[0]}])
         _save_uncertainty_grid(r.dir, 0, r.task, r.model, model_state)
     offline_train_s = offline_eval.get("wall_train_s") if r.method.offline_data else None
     r.dir.record_start(start_epoch, machine_record(), learner_machine, offline_train_s)

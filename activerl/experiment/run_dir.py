@@ -97,6 +97,12 @@ GRID_EPOCHS = (0, 1, 3, 7, 15)
 GRID_LEVELS = 255  # levels of a kept grid's log-uncertainty (uint8; 0 marks a wall)
 
 
+def without_wall_clock(lines: list[dict]) -> list[dict]:
+    """Metrics lines without their `wall_*` fields: what a run computed, which the same config and
+    seed reproduce exactly, whatever machine or load ran it."""
+    return [{k: v for k, v in line.items() if not k.startswith("wall_")} for line in lines]
+
+
 class Positions(NamedTuple):
     """Where one epoch's collection went (maze tasks), as the figures draw it."""
 

@@ -8,7 +8,7 @@ import pytest
 
 from activerl.experiment.config import ExperimentConfig, make_config
 from activerl.experiment.loop import run_experiment
-from activerl.experiment.run_dir import RunDir, run_path, run_path_for
+from activerl.experiment.run_dir import RunDir, run_path, run_path_for, without_wall_clock
 from activerl.progress import NullProgress
 
 TINY = dict(epochs=2, steps_per_epoch=150, offline_steps=60, learner_steps_per_epoch=40, model_fit_steps=40,
@@ -22,8 +22,7 @@ def tiny_config(method="active", **kw):
                        learner_overrides=LEARNER, model_overrides=MODEL, **{**TINY, **kw})
 
 
-def comparable(lines):
-    return [{k: v for k, v in line.items() if not k.startswith("wall_")} for line in lines]
+comparable = without_wall_clock
 
 
 class KillAt(NullProgress):

@@ -20,7 +20,7 @@ pytest.importorskip("ray")
 from activerl.experiment.grid import Trial, load_grid  # noqa: E402
 from activerl.experiment.loop import run_experiment  # noqa: E402
 from activerl.experiment.ray_sweep import run_ray_sweep, shared_key  # noqa: E402
-from activerl.experiment.run_dir import RunDir, run_path_for  # noqa: E402
+from activerl.experiment.run_dir import RunDir, run_path_for, without_wall_clock  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
@@ -47,8 +47,7 @@ variants = ["tiny"]
 """
 
 
-def comparable(lines):
-    return [{k: v for k, v in line.items() if not k.startswith("wall_")} for line in lines]
+comparable = without_wall_clock
 
 
 @pytest.fixture(scope="module")
