@@ -24,7 +24,8 @@ whose `config` is a static field, so `update(state, batch, key)` needs nothing e
     save(state, path) / load(path) -> state
 
 Every function that may be jitted takes the state first; seeds vectorise with `jax.vmap`
-over stacked states (the `config` is shared, being static).
+over stacked states (the `config` is shared, being static), best through
+`training.vmap_seeds`, which shares the seeds' step counter.
 """
 
 from __future__ import annotations

@@ -14,9 +14,12 @@ Metrics come back *stacked*: each value has shape [n_steps] (plus a leading seed
 vmap); average them yourself. Seeds vectorise as
 
     states = jax.vmap(functools.partial(init, spec=spec, config=cfg))(jax.random.split(key, n))
-    states, metrics = jax.vmap(lambda s, k: train(s, buffer, n_steps, k))(states, keys)
+    states, metrics = vmap_seeds(lambda s, k: train(s, buffer, n_steps, k))(states, keys)
 
 (the buffer is shared by all seeds and `n_steps` stays a static Python int by closure).
+`vmap_seeds` is `jax.vmap` with the seeds' step counters shared, which keeps TD3+BC's delayed
+actor update a `cond` (a plain vmap computes it on every step: 0.77x the speed, measured by
+benchmarks/learner_speed_levers.py); the results are the same.
 `mean_metrics` averages stacked metrics, counting delayed updates (TD3+BC's actor) only on the
 steps they ran.
 """
