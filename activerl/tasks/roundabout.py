@@ -8,7 +8,9 @@ horizon 125 policy steps (25 s at 5 Hz). `reset_to` restores a whole scene, the 
 Data (Minari, under `activerl.datasets.cache.minari_root()`): `activerl/roundabout-v0`, 500,000
 transitions of the route expert alternating the north and east exits, seed 0
 (`activerl.tasks.roundabout_generator`); `activerl/roundabout-n<N>-s<S>-v0` for another size or
-seed. It never takes the west exit.
+seed. It never takes the west exit. `activerl data make roundabout --workers 2` generates it in 2
+processes; a generation that is stopped resumes from the shards it finished (`shard_dir`), and
+the arrays are the same either way.
 
 rho-hat (`candidate_pool`): the paper's 8 points equidistant on the ring (`ring_waypoint(k)`, outer
 lane), the ego there at the expert's cruising speed facing along the ring, the other cars spawned
@@ -22,6 +24,7 @@ measured by `benchmarks/reference_returns.py` into `reference_returns.json`.
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -87,12 +90,18 @@ class RoundaboutTask(Task):
                 "horizon": self.horizon, "num_samples": self.num_samples, "seed": self.seed,
                 "state_dim": STATE_DIM}
 
-    def _generate(self, progress: bool) -> Transitions:
+    @property
+    def shard_dir(self) -> Path:
+        """Where a generation keeps its finished shards until the dataset is stored (a stopped one
+        resumes from them): beside the dataset store, one directory per seed and size."""
+        return self.data_root / ".work" / f"roundabout-shards-{self.seed}-{self.num_samples}"
+
+    def _generate(self, progress: bool, workers: int) -> Transitions:
         from activerl.progress import progress_for
 
         with progress_for(self.name, progress) as p:
-            t, self._summary = generate_roundabout(self.num_samples, self.seed, DATA_EXITS,
-                                                   env=self.make_env(), progress=p)
+            t, self._summary = generate_roundabout(self.num_samples, self.seed, DATA_EXITS, ENV_KWARGS,
+                                                   progress=p, workers=workers, work_dir=self.shard_dir)
         return t
 
     def _write(self, t: Transitions, dataset_id: str, metadata: dict) -> None:
@@ -109,12 +118,14 @@ class RoundaboutTask(Task):
                         f"activerl.tasks.roundabout_state)",
             ref_min_score=None if ref is None else ref.random,
             ref_max_score=None if ref is None else ref.expert, overwrite=True)
+        shutil.rmtree(self.shard_dir, ignore_errors=True)  # stored: the shards are no longer needed
 
-    def full_dataset(self, progress: bool = True) -> Transitions:
-        """The generated expert data (generated and written on first use)."""
+    def full_dataset(self, progress: bool = True, workers: int = 1) -> Transitions:
+        """The generated expert data (generated on first use, by `workers` processes, and written;
+        a generation that was stopped resumes from its shards in `shard_dir`)."""
         if self._full is None:
             self._full = load_or_generate(self.full_dataset_id, self.data_root, self._generator_metadata(),
-                                          self.name, lambda: self._generate(progress), self._write)
+                                          self.name, lambda: self._generate(progress, workers), self._write)
         return self._full
 
     def offline_dataset(self, progress: bool = True) -> Transitions:

@@ -142,9 +142,24 @@ def test_scores_are_0_for_random_and_100_for_the_west_expert():
 
 
 def test_data_make_roundabout_writes_the_dataset(tmp_path, monkeypatch, capsys):
+    import activerl.tasks.roundabout as roundabout
     from activerl.cli import main
 
     monkeypatch.setenv("ACTIVERL_DATA_DIR", str(tmp_path))
-    assert main(["data", "make", "roundabout", "--num-samples", "120", "--seed", "1"]) == 0
+    asked = []
+
+    def in_this_process(*args, workers, **kwargs):  # the 2 processes are tested in test_roundabout_shards
+        asked.append((workers, kwargs["work_dir"]))
+        return gen.generate_roundabout(*args, workers=1, **kwargs)
+
+    monkeypatch.setattr(roundabout, "generate_roundabout", in_this_process)
+    assert main(["data", "make", "roundabout", "--num-samples", "120", "--seed", "1", "--workers", "2"]) == 0
     assert "activerl/roundabout-n120-s1-v0: 120 transitions" in capsys.readouterr().out
     assert minari_io.dataset_exists("activerl/roundabout-n120-s1-v0", tmp_path / "minari")
+    assert asked == [(2, tmp_path / "minari" / ".work" / "roundabout-shards-1-120")]
+    assert not asked[0][1].exists()  # removed once the dataset is stored
+    assert main(["data", "make", "maze2d-medium", "--workers", "2"]) == 2
+    assert "only the roundabout's generator runs in several processes; maze2d-medium is maze2d" in (
+        capsys.readouterr().err)
+    assert main(["data", "make", "roundabout", "--workers", "0"]) == 2
+    assert "Expect `--workers` to be at least 1, actually: 0" in capsys.readouterr().err
