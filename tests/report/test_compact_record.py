@@ -177,16 +177,16 @@ def test_a_tiny_runs_committed_files_are_four_and_fit_the_budget(tiny_run):
     cfg, made, clone, _ = tiny_run
     assert sum((clone.root / name).stat().st_size for name in COMMITTED) <= RUN_BUDGET_BYTES
     others = sorted(p.relative_to(made.root).parts[0] for p in made.root.iterdir() if p.name not in COMMITTED)
-    assert others == ["checkpoint", "collected"]
+    assert others == [".lock", "checkpoint", "collected"]  # .lock: the run's writer lock
     try:  # and git ignores the rest, wherever a run lies under benchmarks/runs/
         rel = Path("benchmarks/runs/maze2d") / made.root.relative_to(made.root.parents[2])
         paths = [str(rel / "collected" / "epoch_001.npz"), str(rel / "checkpoint" / "LATEST"),
-                 *(str(rel / name) for name in COMMITTED)]
+                 str(rel / ".lock"), *(str(rel / name) for name in COMMITTED)]
         ignored = subprocess.run(["git", "check-ignore", "--no-index", *paths], cwd=REPO,
                                  capture_output=True, text=True).stdout.split()
     except OSError:
         pytest.skip("no git to check .gitignore with")
-    assert ignored == paths[:2]
+    assert ignored == paths[:3]
 
 
 def test_a_tiny_runs_summary_holds_its_collection(tiny_run):
