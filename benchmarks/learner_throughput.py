@@ -12,15 +12,18 @@ two CPU-heavy processes slow each other many-fold.
 
 FLOP/s: the matmul FLOPs of one TD3+BC and one IQL step counted by hand (2 * B * multiply-adds;
 a backward pass counted as twice its forward, TD3+BC's actor step every 2nd step), times our
-rate, over two ceilings: the FP32 rate of a large single-threaded `jnp.dot` measured in the
-same run (the ceiling a learner can reach on this core), and the nominal peak = cores * GHz *
-FLOP/cycle (AVX-512 with 2 FMA units: 2 * 16 * 2 = 64). XLA runs single-threaded (the sweeps'
-flags, set here unless XLA_FLAGS is given), as every process of a sweep does.
+rate on one core, over the FP32 rate of a large `jnp.dot` on that core measured in the same run
+(the ceiling a learner can reach there), beside the core's nominal peak (GHz x FLOP/cycle: 64 with
+AVX-512, 32 with AVX2, both with 2 FMA units). Every thread is pinned to the core for those
+measurements: XLA's single-thread flags (the sweeps', set here unless XLA_FLAGS is given) still
+let a large dot use every core. The peer comparison runs unpinned (torch on every core).
+`--cql-settings` adds CQL at the roundabout's shapes, ours against d3rlpy's, per setting.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import os
 import time
@@ -82,6 +85,31 @@ def iql_flops_per_step(obs: int = OBS, act: int = ACT, hidden: int = HIDDEN, bat
     # advantage); 2 Q fwd + bwd (3x); the actor's log-likelihood fwd + bwd (3x)
     macs = 3 * value + value + 2 * critic + 3 * 2 * critic + 3 * actor
     return 2.0 * batch * macs
+
+
+@contextlib.contextmanager
+def one_core(core: int):
+    """Every thread of this process on `core` for the block (XLA's flags leave a large dot
+    multi-threaded: measured 166 GFLOP/s on 2 AVX2 cores, over one core's peak), then back."""
+    from activerl.experiment.ray_sweep import pin_process
+
+    before = os.sched_getaffinity(0)
+    pin_process(core)
+    try:
+        yield
+    finally:
+        for tid in os.listdir("/proc/self/task"):
+            try:
+                os.sched_setaffinity(int(tid), before)
+            except (ProcessLookupError, PermissionError):
+                pass
+
+
+def flops_per_cycle() -> int:
+    """FP32 FLOP per cycle of one core: 2 FMA units x (16 lanes with AVX-512, 8 with AVX2) x 2."""
+    with open("/proc/cpuinfo") as f:
+        flags = f.read()
+    return 64 if "avx512f" in flags else 32 if "fma" in flags else 16
 
 
 def measured_matmul_rate(n: int = 2048, reps: int = 10) -> float:
@@ -260,7 +288,9 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--steps", type=int, default=2000, help="timed steps per JAX learner")
     p.add_argument("--torch-steps", type=int, default=500, help="timed steps per PyTorch learner")
-    p.add_argument("--flops-per-cycle", type=int, default=64, help="per core; AVX-512, 2 FMA units: 64")
+    p.add_argument("--flops-per-cycle", type=int, default=None,
+                   help="FP32 per core and cycle (default from /proc/cpuinfo: 64 AVX-512, 32 AVX2)")
+    p.add_argument("--core", type=int, default=0, help="the core of the one-core measurements")
     p.add_argument("--skip-peers", action="store_true", help="only our JAX learners")
     p.add_argument("--cql-settings", nargs="*", default=[], metavar="N:H",
                    help="also time CQL with N sampled actions per proposal and HxH networks at the "
@@ -300,15 +330,18 @@ def main() -> None:
                        ("ours iql", "d3rlpy iql")):
         if peer in rates:
             print(f"{ours} / {peer}: {rates[ours] / rates[peer]:.2f}x")
-    measured = measured_matmul_rate()
-    peak, how = fp32_peak(args.flops_per_cycle)
-    print(f"measured single-threaded FP32 matmul (2048^3 jnp.dot): {measured / 1e9:.1f} GFLOP/s; "
-          f"nominal peak {peak / 1e9:.0f} GFLOP/s ({how})")
+    with one_core(args.core):  # the ceiling and our learners, every thread on one core
+        measured = measured_matmul_rate()
+        one = {name: bench_ours(name, args.steps, data) for name in ("td3bc", "iql")}
+    peak, how = fp32_peak(args.flops_per_cycle or flops_per_cycle())
+    core_peak = peak / (os.cpu_count() or 1)
+    print(f"one core: FP32 matmul (2048^3 jnp.dot) {measured / 1e9:.1f} GFLOP/s = "
+          f"{100 * measured / core_peak:.0f}% of its nominal {core_peak / 1e9:.0f} ({how})")
     for name, flops in (("td3bc", td3bc_flops_per_step()), ("iql", iql_flops_per_step())):
-        achieved = flops * rates[f"ours {name}"]
-        print(f"ours {name}: {flops / 1e9:.3f} GFLOP/step -> {achieved / 1e9:.1f} GFLOP/s = "
-              f"{100 * achieved / measured:.0f}% of the measured matmul rate, "
-              f"{100 * achieved / peak:.1f}% of the nominal peak")
+        achieved = flops * one[name]
+        print(f"ours {name} on one core: {one[name]:.1f} steps/s x {flops / 1e9:.3f} GFLOP/step = "
+              f"{achieved / 1e9:.1f} GFLOP/s = {100 * achieved / measured:.0f}% of that matmul rate "
+              f"(unpinned: {rates[f'ours {name}']:.1f} steps/s)")
     if args.cql_settings:
         cql_settings_table(args.cql_settings, max(args.steps // 4, 1), max(args.torch_steps // 4, 1),
                            peers_installed and not args.skip_peers)
