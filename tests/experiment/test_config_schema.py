@@ -75,3 +75,10 @@ def test_a_family_preset_sets_its_learners_fields_under_the_method_and_the_user(
     assert (cfg.learner_config.alpha, cfg.learner_config.tau) == (1.5, 0.02)  # the user's wins
     other = make_config("maze2d-medium-easy", "active", learner="iql")  # not the family's learner
     assert other.learner_config.tau == type(other.learner_config)().tau
+
+
+def test_the_roundabout_runs_the_cheaper_cql_with_the_policys_own_samples():
+    cfg = make_config("roundabout", "active")
+    assert cfg.learner == "cql" and cfg.epochs == 8
+    assert (cfg.learner_config.cql_n_actions, cfg.learner_config.hidden_dims) == (4, (128, 128))
+    assert cfg.agent.exploration.noise_scale == 0.0  # a stochastic actor explores with its samples
