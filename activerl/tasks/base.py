@@ -80,6 +80,13 @@ class Task(abc.ABC):
     def reference_returns(self) -> ReferenceReturns:
         """Our own measured random / expert returns on this environment."""
 
+    def reference_returns_or_none(self) -> ReferenceReturns | None:
+        """The references, or None while they are not measured yet (a task's description says so)."""
+        try:
+            return self.reference_returns
+        except (FileNotFoundError, KeyError):
+            return None
+
     @property
     def d4rl_reference_returns(self) -> ReferenceReturns | None:
         """D4RL's published ones (only to set numbers beside published tables)."""

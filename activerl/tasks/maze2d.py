@@ -231,12 +231,6 @@ class Maze2dTask(Task):
         return sims, obs
 
     # --- scores ---
-    def reference_returns_or_none(self) -> ReferenceReturns | None:
-        try:
-            return self.reference_returns
-        except (FileNotFoundError, KeyError):
-            return None
-
     @property
     def reference_returns(self) -> ReferenceReturns:
         data = _reference_file()

@@ -139,12 +139,6 @@ class RoundaboutTask(Task):
         return self._pool
 
     # --- scores ---
-    def reference_returns_or_none(self) -> ReferenceReturns | None:
-        try:
-            return self.reference_returns
-        except (FileNotFoundError, KeyError):
-            return None
-
     @property
     def reference_returns(self) -> ReferenceReturns:
         data = reference_file()
