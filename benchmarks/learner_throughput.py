@@ -202,26 +202,38 @@ def bench_torch_td3bc(steps: int, data: dict) -> float:
 
 def bench_d3rlpy(algo: str, steps: int, data: dict) -> float:
     import d3rlpy
-    from d3rlpy.dataset import MDPDataset
 
-    terminals = data["terminals"].copy()
-    timeouts = np.zeros(N_DATA, bool)
-    timeouts[999::1000] = True  # d3rlpy needs episode boundaries, never on a terminal
-    timeouts &= ~terminals
-    timeouts[-1] = not terminals[-1]
-    dataset = MDPDataset(data["observations"], data["actions"], data["rewards"],
-                         terminals.astype(np.float32), timeouts=timeouts)
+    dataset, buffer = d3rlpy_data(data)
     if algo == "td3bc":
         learner = d3rlpy.algos.TD3PlusBCConfig(batch_size=BATCH).create(device="cpu:0")
     else:
         learner = d3rlpy.algos.IQLConfig(batch_size=BATCH).create(device="cpu:0")
     learner.build_with_dataset(dataset)
-    buffer = d3rlpy.dataset.ReplayBuffer(d3rlpy.dataset.InfiniteBuffer(), episodes=dataset.episodes)
-    for _ in range(20):
-        learner.update(buffer.sample_transition_batch(BATCH))
+    return d3rlpy_rate(learner, buffer, steps, warmup=20)
+
+
+def d3rlpy_data(data: dict):
+    """`data` as d3rlpy's MDPDataset and a replay buffer over it."""
+    import d3rlpy
+    from d3rlpy.dataset import MDPDataset
+
+    terminals = data["terminals"].copy()
+    timeouts = np.zeros(len(terminals), bool)
+    timeouts[999::1000] = True  # d3rlpy needs episode boundaries, never on a terminal
+    timeouts &= ~terminals
+    timeouts[-1] = not terminals[-1]
+    dataset = MDPDataset(data["observations"], data["actions"], data["rewards"],
+                         terminals.astype(np.float32), timeouts=timeouts)
+    return dataset, d3rlpy.dataset.ReplayBuffer(d3rlpy.dataset.InfiniteBuffer(), episodes=dataset.episodes)
+
+
+def d3rlpy_rate(algo, buffer, steps: int, warmup: int) -> float:
+    """Updates/s of a built d3rlpy algorithm on sampled batches, after `warmup` untimed updates."""
+    for _ in range(warmup):
+        algo.update(buffer.sample_transition_batch(BATCH))
     start = time.perf_counter()
     for _ in range(steps):
-        learner.update(buffer.sample_transition_batch(BATCH))
+        algo.update(buffer.sample_transition_batch(BATCH))
     return steps / (time.perf_counter() - start)
 
 
@@ -243,31 +255,16 @@ def parse_cql_setting(text: str) -> dict:
 
 def bench_d3rlpy_cql(steps: int, data: dict, **overrides) -> float:
     """d3rlpy's CQL built by `d3rlpy_peer.make_algo` from the same config as ours."""
-    import d3rlpy
-    from d3rlpy.dataset import MDPDataset
-
     from activerl.datasets.transitions import DataSpec, Transitions
     from activerl.learners import d3rlpy_peer
     from activerl.learners.cql import CQLConfig
 
     n = len(data["rewards"])
     t = Transitions(**data, timeouts=np.zeros(n, bool), episode_ids=np.zeros(n, np.int64))
-    spec = DataSpec.from_transitions(t)
-    cfg = CQLConfig(**{"batch_size": BATCH, **overrides})
-    algo = d3rlpy_peer.make_algo("cql", cfg, spec)
-    timeouts = np.zeros(n, bool)
-    timeouts[999::1000] = True
-    timeouts &= ~data["terminals"]
-    timeouts[-1] = not data["terminals"][-1]
-    dataset = MDPDataset(data["observations"], data["actions"], data["rewards"],
-                         data["terminals"].astype(np.float32), timeouts=timeouts)
-    buffer = d3rlpy.dataset.ReplayBuffer(d3rlpy.dataset.InfiniteBuffer(), episodes=dataset.episodes)
-    for _ in range(5):
-        algo.update(buffer.sample_transition_batch(BATCH))
-    start = time.perf_counter()
-    for _ in range(steps):
-        algo.update(buffer.sample_transition_batch(BATCH))
-    return steps / (time.perf_counter() - start)
+    algo = d3rlpy_peer.make_algo("cql", CQLConfig(**{"batch_size": BATCH, **overrides}),
+                                 DataSpec.from_transitions(t))
+    _, buffer = d3rlpy_data(data)
+    return d3rlpy_rate(algo, buffer, steps, warmup=5)
 
 
 def cql_settings_table(settings: list[str], steps: int, torch_steps: int, peers: bool) -> None:
