@@ -34,7 +34,9 @@ continues from its last chunk. It prints one line per pair,
 
     PARITY <task> <learner> ours <mean> +- <std> d3rlpy <mean> +- <std> seeds <n>
 
-(D4RL-scale scores, std over seeds), then the training metrics side by side at each chunk.
+(D4RL-scale scores where the task has D4RL's references, else ours; std over seeds), then the
+training metrics side by side at each chunk; for a task whose returns name outcomes (the
+roundabout's exits) each side's share of episodes per outcome.
 Needs the `bench` extra (torch 2.13 CPU, d3rlpy 2.8.0). Run it alone on the machine.
 """
 
@@ -271,10 +273,30 @@ def train_d3rlpy(name, config, data, spec, seed, args, side_dir: Path, probe, in
     return algo
 
 
+def score_reference(task) -> str:
+    """D4RL's scale where the task has D4RL's references (the peers' tables use it), else ours."""
+    return "d4rl" if task.d4rl_reference_returns is not None else "ours"
+
+
+def outcome_line(task, results: list[dict]) -> str:
+    """Each side's share of episodes per outcome, for a task whose returns name outcomes
+    (`Task.outcomes`, e.g. the roundabout's exits); '' otherwise."""
+    names = getattr(task, "outcomes", None)
+    if names is None:
+        return ""
+    parts = []
+    for side in ("ours", "d3rlpy"):
+        returns = [r for res in results if side in res for r in res[side].get("returns", [])]
+        if returns:
+            shares = names(np.asarray(returns))
+            parts.append(f"{side} " + " ".join(f"{k} {v:.0%}" for k, v in shares.items()))
+    return "; ".join(parts)
+
+
 def run_seed(task, task_name, name, config, seed, args, data, spec, probe, run_dirs: dict, cache) -> dict:
     results = {}
     init_state = get_learner(name).init(jax.random.split(jax.random.PRNGKey(seed), 2)[0], spec, config)
-    for side in ("ours", "d3rlpy"):
+    for side in args.sides:
         side_dir = run_dirs[side] / f"seed{seed}" / side
         result_path = side_dir / f"result-{args.steps}.json"
         if result_path.is_file():
@@ -294,12 +316,14 @@ def run_seed(task, task_name, name, config, seed, args, data, spec, probe, run_d
                   "episodes": args.episodes, "config": dataclasses.asdict(config),
                   "same_init": args.same_init, "ours_scaler": args.ours_scaler,
                   "transitions": len(data), "return_mean": float(returns.mean()),
-                  "score": float(task.normalized_score(returns, reference="d4rl").mean()),
+                  "returns": returns.tolist(),
+                  "score": float(task.normalized_score(returns, reference=score_reference(task)).mean()),
                   "score_ours_ref": float(task.normalized_score(returns).mean()),
                   "train_seconds": read_json(side_dir / "progress.json")["train_seconds"],
                   "eval_seconds": eval_seconds}
         atomic_write_json(result_path, result)
-        print(f"  {side} {name} seed{seed}: score {result['score']:.1f} (D4RL scale), "
+        print(f"  {side} {name} seed{seed}: score {result['score']:.1f} "
+              f"({'D4RL' if score_reference(task) == 'd4rl' else 'our'} scale), "
               f"evaluation {eval_seconds:.0f}s", flush=True)
         results[side] = result
     return results
@@ -345,6 +369,8 @@ def main() -> None:
     p.add_argument("--torch-threads", type=int, default=1,
                    help="torch's intra-op threads for d3rlpy (1: on a shared 2-core machine 2 threads "
                         "ran 40x slower than 1)")
+    p.add_argument("--sides", nargs="+", default=["ours", "d3rlpy"], choices=["ours", "d3rlpy"],
+                   help="which implementations to train (say, ours alone for a setting d3rlpy is slow at)")
     p.add_argument("--out", type=Path, default=Path("benchmarks/runs/learner_parity"))
     args = p.parse_args()
     for name, value in (("steps", args.steps), ("chunk", args.chunk), ("episodes", args.episodes)):
@@ -370,17 +396,23 @@ def main() -> None:
             run_dirs = {"ours": args.out / task_name / variant_name(name, args.overrides, False, False),
                         "d3rlpy": args.out / task_name / d3rlpy_variant_name(
                             name, args.overrides, args.same_init, args.ours_scaler, args.d3rlpy_get_minari)}
-            scores = {"ours": [], "d3rlpy": []}
+            scores = {side: [] for side in args.sides}
+            results = []
             for seed in args.seeds:
                 print(f"{task_name} {name} seed{seed} (ours: {run_dirs['ours']}, "
                       f"d3rlpy: {run_dirs['d3rlpy']})", flush=True)
                 res = run_seed(task, task_name, name, config, seed, args, data, spec, probe, run_dirs, cache)
+                results.append(res)
                 for side in scores:
                     scores[side].append(res[side]["score"])
-            o, d = np.array(scores["ours"]), np.array(scores["d3rlpy"])
-            summary.append((f"PARITY {task_name} {label} ours {o.mean():.1f} +- {o.std():.1f} "
-                            f"d3rlpy {d.mean():.1f} +- {d.std():.1f} seeds {len(o)}",
-                            metrics_table(run_dirs, args.seeds)))
+            sides = " ".join(f"{side} {np.mean(v):.1f} +- {np.std(v):.1f}" for side, v in scores.items())
+            if "d3rlpy" not in scores:
+                sides += " d3rlpy - +- -"
+            line = f"PARITY {task_name} {label} {sides} seeds {len(args.seeds)}"
+            outcomes = outcome_line(task, results)
+            if outcomes:
+                line += f"\n  outcomes: {outcomes}"
+            summary.append((line, metrics_table(run_dirs, args.seeds)))
     print()
     for line, _ in summary:
         print(line)

@@ -34,7 +34,7 @@ from activerl.datasets.cache import minari_root
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.base import ReferenceReturns, Task
 from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
-from activerl.tasks.roundabout_env import OBS_DIM, RING_POINTS, RoundaboutDrivingEnv, ring_waypoint
+from activerl.tasks.roundabout_env import EXITS, OBS_DIM, RING_POINTS, RoundaboutDrivingEnv, ring_waypoint
 from activerl.tasks.roundabout_expert import CRUISE_SPEED
 from activerl.tasks.roundabout_generator import DATA_EXITS, GENERATOR_VERSION, generate_roundabout
 from activerl.tasks.roundabout_state import HEADER_DIM, STATE_DIM
@@ -148,6 +148,23 @@ class RoundaboutTask(Task):
         entry = data["roundabout"]
         return ReferenceReturns(random=float(entry["random"]["mean"]), expert=float(entry["expert"]["mean"]),
                                 source=entry["command"])
+
+    @staticmethod
+    def outcomes(returns) -> dict[str, float]:
+        """Share of episodes per outcome, read off their returns: an episode earns one exit's reward
+        or none, so 1 is the east exit, 5 the west, 0 the north exit, a crash, leaving the road or
+        the time limit ("other"; the south exit earns 0 too)."""
+        returns = np.asarray(returns, dtype=float)
+        if returns.size == 0:
+            raise ValueError("Expect at least one episode return, actually: none")
+        by_reward = {name: reward for name, (_, reward) in EXITS.items() if reward != 0.0}
+        known = {name: float(np.mean(np.isclose(returns, r))) for name, r in by_reward.items()}
+        rest = ~np.any([np.isclose(returns, r) for r in by_reward.values()], axis=0)
+        if np.any(rest & ~np.isclose(returns, 0.0)):
+            bad = returns[rest & ~np.isclose(returns, 0.0)][0]
+            raise ValueError(f"roundabout episode return {bad} is no exit's reward "
+                             f"({sorted({0.0, *by_reward.values()})})")
+        return {**known, "other": float(np.mean(rest))}
 
     def describe(self) -> str:
         cached = "cached" if minari_io.dataset_exists(self.dataset_id, self.data_root) else "not generated"

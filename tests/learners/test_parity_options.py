@@ -105,3 +105,17 @@ def test_parity_benchmark_shares_the_d3rlpy_side_across_ours_only_fields():
     # d3rlpy starting from our initial weights depends on how ours are drawn
     assert parity.d3rlpy_variant_name("td3bc", ["network_init=pytorch"], True, False) == \
         "td3bc+network_init=pytorch+same-init"
+
+
+def test_parity_benchmark_scores_on_d4rl_scale_where_it_can_and_counts_exits():
+    from activerl.tasks import get_task
+
+    parity = load_benchmark("learner_parity")
+    roundabout = get_task("roundabout")
+    assert parity.score_reference(get_task("maze2d-medium")) == "d4rl"
+    assert parity.score_reference(roundabout) == "ours"
+    results = [{"ours": {"returns": [1.0, 1.0]}, "d3rlpy": {"returns": [0.0, 5.0]}},
+               {"ours": {"returns": [1.0, 0.0]}}]
+    assert parity.outcome_line(roundabout, results) == \
+        "ours east 75% west 0% other 25%; d3rlpy east 0% west 50% other 50%"
+    assert parity.outcome_line(get_task("maze2d-medium"), results) == ""

@@ -163,3 +163,12 @@ def test_data_make_roundabout_writes_the_dataset(tmp_path, monkeypatch, capsys):
         capsys.readouterr().err)
     assert main(["data", "make", "roundabout", "--workers", "0"]) == 2
     assert "Expect `--workers` to be at least 1, actually: 0" in capsys.readouterr().err
+
+
+def test_outcomes_read_the_exits_off_the_returns():
+    shares = RoundaboutTask.outcomes([1.0, 1.0, 5.0, 0.0])
+    assert shares == {"east": 0.5, "west": 0.25, "other": 0.25}
+    with pytest.raises(ValueError, match="2.5 is no exit's reward"):
+        RoundaboutTask.outcomes([1.0, 2.5])
+    with pytest.raises(ValueError, match="at least one"):
+        RoundaboutTask.outcomes([])
