@@ -13,19 +13,23 @@ two CPU-heavy processes slow each other many-fold.
 FLOP/s: the matmul FLOPs of one TD3+BC and one IQL step counted by hand (2 * B * multiply-adds;
 a backward pass counted as twice its forward, TD3+BC's actor step every 2nd step), times our
 rate on one core, over the FP32 rate of a large `jnp.dot` on that core measured in the same run
-(the ceiling a learner can reach there), beside the core's nominal peak (GHz x FLOP/cycle: 64 with
-AVX-512, 32 with AVX2, both with 2 FMA units). Every thread is pinned to the core for those
-measurements: XLA's single-thread flags (the sweeps', set here unless XLA_FLAGS is given) still
-let a large dot use every core. The peer comparison runs unpinned (torch on every core).
+(the ceiling a learner can reach there), and over the rate of chained products of the learner's
+own shapes ([256, 256] x [256, 256], [256, 23] x [23, 256]: what the same core gives matmuls this
+small), beside the core's nominal peak (GHz x FLOP/cycle: 64 with
+AVX-512, 32 with AVX2, both with 2 FMA units). Those measurements run in a child process pinned to the
+core before it imports JAX: XLA's single-thread flags (the sweeps', set here unless XLA_FLAGS is
+given) still let a large dot use every core. The peer comparison runs unpinned (torch on every core).
 `--cql-settings` adds CQL at the roundabout's shapes, ours against d3rlpy's, per setting.
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
+import json
 import os
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -87,22 +91,26 @@ def iql_flops_per_step(obs: int = OBS, act: int = ACT, hidden: int = HIDDEN, bat
     return 2.0 * batch * macs
 
 
-@contextlib.contextmanager
-def one_core(core: int):
-    """Every thread of this process on `core` for the block (XLA's flags leave a large dot
-    multi-threaded: measured 166 GFLOP/s on 2 AVX2 cores, over one core's peak), then back."""
-    from activerl.experiment.ray_sweep import pin_process
+def one_core_rates(core: int, steps: int) -> dict:
+    """The ceiling and our learners on one core, measured in a child process pinned to `core`
+    before it imports JAX. Pinning a process that has already run JAX leaves XLA's thread pools
+    sized for every core, their threads then time-slicing one core (this benchmark's earlier
+    one-core figures, measured that way, were a third below those of learner_speed_levers.py's
+    children, which are pinned from the start)."""
+    cmd = [sys.executable, __file__, "--one-core-child", "--core", str(core), "--steps", str(steps)]
+    out = subprocess.run(cmd, capture_output=True, text=True)
+    if out.returncode != 0:
+        raise SystemExit(f"the one-core child failed (exit {out.returncode}):\n{out.stderr[-3000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
-    before = os.sched_getaffinity(0)
-    pin_process(core)
-    try:
-        yield
-    finally:
-        for tid in os.listdir("/proc/self/task"):
-            try:
-                os.sched_setaffinity(int(tid), before)
-            except (ProcessLookupError, PermissionError):
-                pass
+
+def one_core_child(core: int, steps: int) -> dict:
+    os.sched_setaffinity(0, {core})  # before JAX starts its threads: they inherit this mask
+    data = synthetic()
+    return {"dot": measured_matmul_rate(),
+            "hidden x hidden": chained_matmul_rate(BATCH, HIDDEN, HIDDEN),
+            "input x hidden": chained_matmul_rate(BATCH, OBS + ACT, HIDDEN),
+            **{name: bench_ours(name, steps, data) for name in ("td3bc", "iql")}}
 
 
 def flops_per_cycle() -> int:
@@ -127,6 +135,32 @@ def measured_matmul_rate(n: int = 2048, reps: int = 10) -> float:
         dot(a, b).block_until_ready()
         best = min(best, time.perf_counter() - start)
     return 2.0 * n**3 / best
+
+
+def chained_matmul_rate(rows: int, inner: int, cols: int, length: int = 2000, reps: int = 5) -> float:
+    """FP32 FLOP/s of `length` dependent [rows, inner] x [inner, cols] products in one `lax.scan`,
+    a learner's own matmul shapes (batch x hidden); the product's result feeds the next through an
+    orthonormal [cols, inner] map, so values stay bounded and nothing is cached or skipped. The
+    map's own product is counted too: both are dots of the learner's sizes."""
+    import jax
+    import jax.numpy as jnp
+
+    key_w, key_back, key_x = jax.random.split(jax.random.PRNGKey(0), 3)
+    w = jnp.linalg.qr(jax.random.normal(key_w, (max(inner, cols), max(inner, cols))))[0][:inner, :cols]
+    back = jnp.linalg.qr(jax.random.normal(key_back, (max(inner, cols), max(inner, cols))))[0][:cols, :inner]
+    x = jax.random.normal(key_x, (rows, inner), jnp.float32)
+
+    @jax.jit
+    def chain(x):
+        return jax.lax.scan(lambda x, _: (jnp.dot(jnp.dot(x, w), back), None), x, None, length=length)[0]
+
+    chain(x).block_until_ready()
+    best = float("inf")
+    for _ in range(reps):
+        start = time.perf_counter()
+        chain(x).block_until_ready()
+        best = min(best, time.perf_counter() - start)
+    return 2.0 * 2 * rows * inner * cols * length / best
 
 
 def fp32_peak(flops_per_cycle: int) -> tuple[float, str]:
@@ -293,7 +327,11 @@ def main() -> None:
                    help="also time CQL with N sampled actions per proposal and HxH networks at the "
                         "roundabout's shapes, ours and d3rlpy's, e.g. 10:256 4:256 4:128")
     p.add_argument("--only-cql-settings", action="store_true", help="skip the main table")
+    p.add_argument("--one-core-child", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args()
+    if args.one_core_child:
+        print(json.dumps(one_core_child(args.core, args.steps)))
+        return
     peers_installed = True
     try:
         import d3rlpy  # noqa: F401
@@ -327,17 +365,22 @@ def main() -> None:
                        ("ours iql", "d3rlpy iql")):
         if peer in rates:
             print(f"{ours} / {peer}: {rates[ours] / rates[peer]:.2f}x")
-    with one_core(args.core):  # the ceiling and our learners, every thread on one core
-        measured = measured_matmul_rate()
-        one = {name: bench_ours(name, args.steps, data) for name in ("td3bc", "iql")}
+    one = one_core_rates(args.core, args.steps)  # the ceiling and our learners, on one core
+    measured = one["dot"]
+    at_shapes = {shape: one[shape] for shape in ("hidden x hidden", "input x hidden")}
     peak, how = fp32_peak(args.flops_per_cycle or flops_per_cycle())
     core_peak = peak / (os.cpu_count() or 1)
     print(f"one core: FP32 matmul (2048^3 jnp.dot) {measured / 1e9:.1f} GFLOP/s = "
           f"{100 * measured / core_peak:.0f}% of its nominal {core_peak / 1e9:.0f} ({how})")
+    for shape, rate in at_shapes.items():
+        print(f"one core: chained [{BATCH}, {shape}] products (a learner's shapes) {rate / 1e9:.1f} GFLOP/s "
+              f"= {100 * rate / measured:.0f}% of the large dot's")
+    square = at_shapes["hidden x hidden"]
     for name, flops in (("td3bc", td3bc_flops_per_step()), ("iql", iql_flops_per_step())):
         achieved = flops * one[name]
         print(f"ours {name} on one core: {one[name]:.1f} steps/s x {flops / 1e9:.3f} GFLOP/step = "
-              f"{achieved / 1e9:.1f} GFLOP/s = {100 * achieved / measured:.0f}% of that matmul rate "
+              f"{achieved / 1e9:.1f} GFLOP/s = {100 * achieved / measured:.0f}% of the large dot's rate, "
+              f"{100 * achieved / square:.0f}% of the chained hidden x hidden products' "
               f"(unpinned: {rates[f'ours {name}']:.1f} steps/s)")
     if args.cql_settings:
         cql_settings_table(args.cql_settings, max(args.steps // 4, 1), max(args.torch_steps // 4, 1),
