@@ -136,16 +136,19 @@ def antmaze(name: str) -> AntMaze:
     return ANTMAZES[name]
 
 
-def build_ant_maze_model(maze: AntMaze) -> mujoco.MjModel:
-    """D4RL's ant (10 Hz, torque 30) in `maze`'s walls, from Gymnasium's ant.xml by MjSpec edits."""
+def build_ant_maze_model(maze: AntMaze | None) -> mujoco.MjModel:
+    """D4RL's ant (10 Hz, torque 30) in `maze`'s walls, from Gymnasium's ant.xml by MjSpec edits;
+    `maze` None gives the open floor (the walking ant's training env, `ant_walker_env`)."""
     spec = mujoco.MjSpec.from_file(os.path.join(os.path.dirname(gym.__file__), "envs/mujoco/assets/ant.xml"))
     spec.option.timestep = TIMESTEP
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_WARMSTART  # see the module's note
     for act in spec.actuators:
         act.gear[0] = 1.0
         act.ctrlrange = [-TORQUE_LIMIT, TORQUE_LIMIT]
-    walls = np.argwhere(maze.layout.walls)  # [W, 2] (row, col)
-    for (i, j), (x, y) in zip(walls, maze.cell_to_xy(walls), strict=True):
+    # wall cells [W, 2] (row, col) and their centres; none on the open floor
+    walls = np.zeros((0, 2), np.int64) if maze is None else np.argwhere(maze.layout.walls)
+    centres = np.zeros((0, 2)) if maze is None else maze.cell_to_xy(walls)
+    for (i, j), (x, y) in zip(walls, centres, strict=True):
         spec.worldbody.add_geom(
             name=f"block_{i}_{j}", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[x, y, WALL_HALF_HEIGHT],
             size=[MAZE_SCALING / 2, MAZE_SCALING / 2, WALL_HALF_HEIGHT],
