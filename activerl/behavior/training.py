@@ -1,13 +1,16 @@
-"""Online SAC training of the locomotion behaviour policies (D4RL's "medium" recipe).
+"""Online SAC training of the behaviour policies: the locomotion ones (D4RL's "medium" recipe)
+and the walking ant that AntMaze's data generator drives (`ant-walker`).
 
 D4RL trained an online SAC agent and stopped it at about a third of expert performance, then
-collected its data with that policy. Here:
+collected its data with that policy. The walking ant has no such level: it trains on
+`ant_walker_env` for a step budget (`ANT_WALKER_STEPS`) and ships its best evaluation. Here:
 
     warm-up: `warmup_steps` uniform random actions, no updates
     then:    act with a policy sample; every `update_every` env steps, as many SAC updates
              (one `train` lax.scan over the replay buffer), so the ratio is one update per step
     every `eval_every` steps: `eval_episodes` deterministic episodes; stop when their mean
-             return reaches `target_return` (or at `max_steps`)
+             return reaches `target_return` (if set), or at `max_steps`; the walking ant's
+             evaluations also log `behavior.ant_walker`'s measures
 
 Note: updates come in blocks of `update_every` (50, as Spinning Up's SAC) rather than one per
 step: the same number of updates on data at most 49 steps older, for one jitted call per block
@@ -36,26 +39,54 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from activerl.behavior.ant_walker import evaluate_walker
 from activerl.datasets.replay_buffer import BufferArrays, ReplayBuffer
 from activerl.datasets.transitions import DataSpec, Transitions
 from activerl.files import atomic_write_json, atomic_write_text, read_json
 from activerl.learners import checkpoint, sac
 from activerl.machine import machine_record
+from activerl.tasks.ant_walker_env import AntWalkerEnv
 from activerl.tasks.behavior_policy import BehaviorPolicy
-from activerl.tasks.locomotion_env import HORIZON, LocomotionEnv, locomotion_spec
+from activerl.tasks.locomotion_env import ENVS, HORIZON, LocomotionEnv
 
 # D4RL's medium levels (mean episode return of its medium policies), the default targets.
 MEDIUM_TARGETS = {"halfcheetah": 4800.0, "hopper": 1500.0, "walker2d": 3000.0}
+ANT_WALKER = "ant-walker"
+BEHAVIOR_ENVS = (*ENVS, ANT_WALKER)
+# The walking ant's budget: the top of the recipe's 0.4-1M (OGBench trained its expert on a 10 Hz,
+# torque-30 ant for 0.4M), so one run suffices; its logged evaluations say whether less would do
+# (stop with --max-minutes and export any saved state).
+ANT_WALKER_STEPS = 1_000_000
+
+
+def check_behavior_env(name: str) -> None:
+    if name not in BEHAVIOR_ENVS:
+        raise ValueError(f"unknown behaviour env {name!r}; known: {', '.join(BEHAVIOR_ENVS)}")
+
+
+def make_env(name: str, horizon: int = HORIZON) -> LocomotionEnv | AntWalkerEnv:
+    """The env a behaviour policy trains and is evaluated in."""
+    check_behavior_env(name)
+    return AntWalkerEnv(horizon) if name == ANT_WALKER else LocomotionEnv(name, horizon)
+
+
+def policy_name(env: str) -> str:
+    """The shipped policy's name: `<env>-medium`, or `ant-walker`."""
+    check_behavior_env(env)
+    return env if env == ANT_WALKER else f"{env}-medium"
 
 
 @dataclasses.dataclass(frozen=True)
 class BehaviorTrainingConfig:
-    env: str  # locomotion env: halfcheetah, hopper or walker2d
-    # stop when the mean deterministic evaluation return reaches this (D4RL's medium level)
-    target_return: float
+    env: str  # BEHAVIOR_ENVS: halfcheetah, hopper, walker2d or ant-walker
+    # stop when the mean deterministic evaluation return reaches this (D4RL's medium level);
+    # None: train for max_steps
+    target_return: float | None
     seed: int = 0
     # env steps at most (the replay buffer holds them all)
     max_steps: int = 1_000_000
+    # episode length (the truncation) in training and evaluation: Gymnasium's and D4RL's 1000
+    horizon: int = HORIZON
     # uniform random actions, and no updates, for this many first steps
     warmup_steps: int = 5000
     # SAC updates are done in blocks of this many, after as many env steps
@@ -72,8 +103,8 @@ class BehaviorTrainingConfig:
     sac: sac.SACConfig = sac.SACConfig()
 
     def __post_init__(self):
-        locomotion_spec(self.env)
-        for name in ("max_steps", "warmup_steps", "update_every", "eval_every", "eval_episodes",
+        check_behavior_env(self.env)
+        for name in ("max_steps", "horizon", "warmup_steps", "update_every", "eval_every", "eval_episodes",
                      "checkpoint_every", "keep_checkpoints"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"Expect `BehaviorTrainingConfig.{name}` to be positive, "
@@ -84,8 +115,11 @@ class BehaviorTrainingConfig:
 
     @staticmethod
     def for_env(env: str, **overrides) -> BehaviorTrainingConfig:
-        locomotion_spec(env)
-        return BehaviorTrainingConfig(**{"env": env, "target_return": MEDIUM_TARGETS[env], **overrides})
+        """The env's defaults: D4RL's medium target, or the walking ant's step budget."""
+        check_behavior_env(env)
+        defaults = ({"target_return": None, "max_steps": ANT_WALKER_STEPS} if env == ANT_WALKER
+                    else {"target_return": MEDIUM_TARGETS[env]})
+        return BehaviorTrainingConfig(**{"env": env, **defaults, **overrides})
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -99,10 +133,10 @@ class BehaviorTrainingConfig:
         return BehaviorTrainingConfig(**d)
 
 
-def online_spec(env: LocomotionEnv) -> DataSpec:
+def online_spec(env: LocomotionEnv | AntWalkerEnv) -> DataSpec:
     """No offline data: identity observation statistics and the env's action bounds."""
-    n = env.spec_.obs_dim
-    return DataSpec(obs_dim=n, act_dim=env.spec_.act_dim,
+    n = env.observation_space.shape[0]
+    return DataSpec(obs_dim=n, act_dim=env.action_space.shape[0],
                     action_low=tuple(float(x) for x in env.action_space.low),
                     action_high=tuple(float(x) for x in env.action_space.high),
                     obs_mean=(0.0,) * n, obs_std=(1.0,) * n)
@@ -120,7 +154,7 @@ def evaluate_policy(policy: BehaviorPolicy, env_name: str, episodes: int, seeds:
                     rng: np.random.Generator | None = None, horizon: int = HORIZON) -> np.ndarray:
     """Returns of `episodes` episodes stepped in lockstep (one batched policy call per step);
     deterministic actions unless `rng` is given."""
-    envs = [LocomotionEnv(env_name, horizon) for _ in range(episodes)]
+    envs = [make_env(env_name, horizon) for _ in range(episodes)]
     obs = np.stack([env.reset(seed=s)[0] for env, s in zip(envs, seeds, strict=True)])
     returns, alive = np.zeros(episodes), np.ones(episodes, bool)
     for _ in range(horizon):
@@ -153,7 +187,7 @@ class BehaviorTrainer:
     def __init__(self, cfg: BehaviorTrainingConfig, out: str | Path, resume: bool = False,
                  print_fn: Callable[[str], None] = print):
         self.cfg, self.out, self.print = cfg, Path(out), print_fn
-        self.env = LocomotionEnv(cfg.env)
+        self.env = make_env(cfg.env, cfg.horizon)
         self.spec = online_spec(self.env)
         config_path = self.out / "config.json"
         if config_path.is_file():
@@ -235,11 +269,16 @@ class BehaviorTrainer:
         self.state, metrics = sac.train(self.state, self.arrays, cfg.update_every, key)
         return metrics
 
-    def _evaluate(self) -> np.ndarray:
+    def _evaluate(self) -> tuple[np.ndarray, dict]:
+        """Returns of the deterministic episodes, and the walking ant's measures ({} otherwise)."""
         cfg, k = self.cfg, self.driver["evaluations"]
         seeds = [_eval_seed(cfg.seed, k, i) for i in range(cfg.eval_episodes)]
         self.driver["evaluations"] = k + 1
-        return evaluate_policy(self.policy(), cfg.env, cfg.eval_episodes, seeds)
+        if cfg.env == ANT_WALKER:
+            m = evaluate_walker(self.policy(), seeds, horizon=cfg.horizon)
+            m.pop("settings")
+            return np.array(m.pop("returns")), {f"eval/{name}": v for name, v in m.items()}
+        return evaluate_policy(self.policy(), cfg.env, cfg.eval_episodes, seeds, horizon=cfg.horizon), {}
 
     def run(self, max_wall_s: float | None = None, stop_at_step: int | None = None) -> dict:
         """Train until the target, `max_steps`, `max_wall_s` seconds or `stop_at_step` (the last
@@ -278,14 +317,14 @@ class BehaviorTrainer:
                 updates += cfg.update_every
                 policy = self.policy()
             if step % cfg.eval_every == 0:
-                returns = self._evaluate()
+                returns, measures = self._evaluate()
                 rate = updates / max(time.time() - t_block, 1e-9)
-                self._log(returns, metrics, rate, wall0 + time.time() - t_start)
+                self._log(returns, {**(metrics or {}), **measures}, rate, wall0 + time.time() - t_start)
                 t_block, updates = time.time(), 0
                 if d["best_eval"] is None or returns.mean() > d["best_eval"]:
                     d["best_eval"], d["best_step"] = float(returns.mean()), step
                     checkpoint.save(self.state, self.out / "best.msgpack")
-                if returns.mean() >= cfg.target_return:
+                if cfg.target_return is not None and returns.mean() >= cfg.target_return:
                     d["done"] = "target"
                     checkpoint.save(self.state, self.out / "at_target.msgpack")
                     break
@@ -308,19 +347,21 @@ class BehaviorTrainer:
         self.print(f"{cfg.env}: done ({d['done']}) at step {d['step']:,} after {d['wall_s'] / 60:.1f} min")
         return d
 
-    def _log(self, returns: np.ndarray, metrics: dict | None, updates_per_s: float, wall_s: float) -> None:
+    def _log(self, returns: np.ndarray, metrics: dict, updates_per_s: float, wall_s: float) -> None:
         d = self.driver
         line = {"step": d["step"], "episodes": d["episode"], "eval_return_mean": float(returns.mean()),
                 "eval_return_std": float(returns.std()), "eval_returns": [float(r) for r in returns],
                 "train_return_last10": float(np.mean(d["train_returns"])) if d["train_returns"] else None,
                 "updates": int(self.state.step), "updates_per_s": float(updates_per_s),
                 "wall_s": float(wall_s)}
-        if metrics is not None:
-            line.update({k: float(np.mean(np.asarray(v))) for k, v in metrics.items()})
+        line.update({k: None if v is None else float(np.mean(np.asarray(v))) for k, v in metrics.items()})
         with open(self.out / "log.jsonl", "a") as f:
             f.write(json_line(line) + "\n")
+        target = "no target" if self.cfg.target_return is None else f"target {self.cfg.target_return:.0f}"
+        walk = "" if "eval/speed_mean" not in line else (
+            f", {line['eval/speed_mean']:.2f} m/s, healthy {line['eval/healthy_share']:.0%}")
         self.print(f"{self.cfg.env} step {d['step']:>9,}: eval {line['eval_return_mean']:8.1f} "
-                   f"+- {line['eval_return_std']:6.1f} (target {self.cfg.target_return:.0f}), "
+                   f"+- {line['eval_return_std']:6.1f} ({target}){walk}, "
                    f"{updates_per_s:5.1f} updates/s, {wall_s / 60:6.1f} min")
 
 

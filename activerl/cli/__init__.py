@@ -23,7 +23,7 @@ COMMANDS = {
     "run": ("activerl.cli.run", "run an experiment (offline phase + active epochs)"),
     "sweep": ("activerl.cli.sweep", "run a grid of experiments (TOML) on a local Ray or a Ray cluster"),
     "report": ("activerl.cli.report", "tables and figures from run directories"),
-    "behavior": ("activerl.cli.behavior", "train and export the locomotion behaviour policies (SAC)"),
+    "behavior": ("activerl.cli.behavior", "train and export the behaviour policies (SAC)"),
     "demo": ("activerl.cli.demo", "a small finetune-vs-active comparison on maze2d-medium-easy"),
 }
 

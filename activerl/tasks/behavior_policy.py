@@ -141,7 +141,7 @@ def shipped_policy_path(name: str) -> Path:
 def load_shipped(name: str) -> BehaviorPolicy:
     path = shipped_policy_path(name)
     if not path.is_file():
-        env = name.split("-")[0]
+        env = name.removesuffix("-medium")
         raise FileNotFoundError(
             f"no shipped behaviour policy {name!r} at {path}; train and export it with "
             f"`activerl behavior train {env}` then `activerl behavior export {env}`")
