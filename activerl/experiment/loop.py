@@ -50,6 +50,7 @@ from activerl.experiment.config import ExperimentConfig
 from activerl.experiment.evaluation import Episodes, evaluate_episodes
 from activerl.experiment.methods import get_method
 from activerl.experiment.run_dir import (
+    MAX_CANDIDATES_KEPT,
     OFFLINE_MACHINE_FILE,
     RunDir,
     offline_path,
@@ -265,6 +266,18 @@ def _save_uncertainty_grid(run: RunDir, epoch: int, task, model, model_state) ->
 GRID_RESOLUTION = 8  # pixels per maze cell in the saved per-epoch uncertainty grids
 
 
+def _save_candidate_uncertainty(r: _Run, agent: ActiveAgent, epoch: int) -> None:
+    """For a task whose rho-hat is a small fixed pool (the roundabout's ring points), every
+    candidate's uncertainty under the agent's model, scored as the agent scores starts (figures)."""
+    pool = r.task.small_candidate_pool()
+    if pool is None:
+        return
+    if len(pool) > MAX_CANDIDATES_KEPT:
+        raise ValueError(f"task {r.task.name!r}: small_candidate_pool() has {len(pool)} rows; the run "
+                         f"summary keeps at most {MAX_CANDIDATES_KEPT} (return None for a larger rho-hat)")
+    r.dir.save_candidate_uncertainty(epoch, agent.state_uncertainties(pool.observations))
+
+
 def _collection_summary(new: Transitions, records) -> dict:
     reasons = collections.Counter(r.stop_reason for r in records)
     return {
@@ -417,9 +430,11 @@ def write_epoch(r: _Run, agent: ActiveAgent, line: dict, new: Transitions, recor
     """Phase 4: the epoch's record (collection summary, metrics line, TensorBoard) and checkpoint."""
     epoch = line["epoch"]
     r.dir.save_collected(epoch, new, [rec.to_dict() for rec in records])
-    if hasattr(r.task, "layout"):
-        r.dir.save_positions(epoch, new)
+    xy = r.task.positions(new.observations)
+    if xy is not None:
+        r.dir.save_positions(epoch, new, xy, r.task.start_features)
     _save_uncertainty_grid(r.dir, epoch, r.task, r.model, agent.model_state)
+    _save_candidate_uncertainty(r, agent, epoch)
     r.dir.append_metrics(line)
     if board is not None:
         board.log_epoch(line)
@@ -449,6 +464,8 @@ def _run_experiment(cfg, runs_root, resume, progress, tensorboard) -> list[dict]
     if not r.method.collects:
         return r.dir.read_metrics()
     agent = make_agent(r, state, progress)
+    if start_epoch == 0:  # the offline phase's model, which epoch 1's agent scores starts with
+        _save_candidate_uncertainty(r, agent, 0)
     board = None
     if tensorboard:
         from activerl.experiment.tensorboard import TensorBoardLog

@@ -26,12 +26,18 @@ holds 93 KB: 28 KB of config and metrics, 65 KB of summary):
                      threshold, candidates_max/median_uncertainty (NaN: the start came from rho),
                      travel_steps, travel_reached (-1: no travel), travel_target (reach runs)
                      -- the report's collection table, maze2d_starts.py, maze2d_known_region.py
-    positions.*      maze tasks, per epoch: the first observation of every trajectory, exact, and
-                     every k-th position after it (k = ceil(steps / MAX_POSITIONS)) on a grid of
-                     POSITION_QUANTUM -- the dataset-evolution and collected-trajectories figures
+    positions.*      tasks with positions (`Task.positions`: the mazes, the roundabout), per epoch:
+                     the first observation of every trajectory, exact (its leading
+                     `Task.start_features` columns: the roundabout's ego), and every k-th position
+                     after it (k = ceil(steps / MAX_POSITIONS)) on a grid of POSITION_QUANTUM --
+                     the dataset-evolution, collected-trajectories and roundabout figures
     grids.*          maze tasks: the model's state-uncertainty grid after the epochs in
                      GRID_EPOCHS, its logarithm on GRID_LEVELS levels -- the dataset-evolution
                      figure's uncertainty column (a log colour scale of 256 colours)
+    candidates.*     tasks whose rho-hat is a small fixed pool (`Task.small_candidate_pool`, at most
+                     MAX_CANDIDATES_KEPT rows: the roundabout's 64): every candidate's state
+                     uncertainty under the model the next epoch's agent uses, after the offline
+                     phase (epoch 0) and every epoch -- the roundabout figure's ring points
 
 Every file is written atomically; a checkpoint counts only once LATEST names it.
 """
@@ -89,12 +95,13 @@ SUMMARY_FORMAT = 1  # bump when summary.npz's layout changes; a reader names the
 # ceil(steps / MAX_POSITIONS) (every 8th at 5,000 steps an epoch, under half a maze unit apart:
 # the figures draw the path through them, which follows the trajectory at their scale).
 MAX_POSITIONS = 700
-POSITION_QUANTUM = 1 / 64  # maze units: about a pixel of the figures (45 to 95 pixels a maze unit)
+POSITION_QUANTUM = 1 / 64  # maze units (about a pixel of the figures: 45 to 95 pixels a unit); roundabout m
 # The uncertainty grids kept: after the offline phase and after epochs 1, 3, 7 and 15, the maps
 # the agents of epochs 1, 2, 4, 8 and 16 used: the rows of the dataset-evolution figure under
 # `activerl report --evolution-epochs` 1 4 8 16 (the default) and 1 2 4 8 (the committed maze report).
 GRID_EPOCHS = (0, 1, 3, 7, 15)
 GRID_LEVELS = 255  # levels of a kept grid's log-uncertainty (uint8; 0 marks a wall)
+MAX_CANDIDATES_KEPT = 256  # rho-hat rows scored per epoch at most (float32: 1 KB an epoch)
 
 
 def without_wall_clock(lines: list[dict]) -> list[dict]:
@@ -104,7 +111,7 @@ def without_wall_clock(lines: list[dict]) -> list[dict]:
 
 
 class Positions(NamedTuple):
-    """Where one epoch's collection went (maze tasks), as the figures draw it."""
+    """Where one epoch's collection went (tasks with positions), as the figures draw it."""
 
     xy: np.ndarray  # [M, 2] float32: each trajectory's start, then every k-th position of it
     starts: np.ndarray  # [M] bool: True at the trajectory starts
@@ -201,18 +208,34 @@ class RunDir:
         return Transitions(**{k: z[k] for k in z.files if k != "sim_states"},
                            sim_states=z["sim_states"] if "sim_states" in z.files else None, source=str(path))
 
-    def save_positions(self, epoch: int, transitions: Transitions) -> None:
-        """Maze tasks: where the epoch's trajectories started and went, in the compact summary."""
+    def save_positions(self, epoch: int, transitions: Transitions, xy: np.ndarray,
+                       start_features: int | None = None) -> None:
+        """Where the epoch's trajectories started and went (`xy` [N, 2], the task's positions of
+        their observations), in the compact summary, with the first `start_features` columns of
+        each start's observation (None: all; `Task.start_features`)."""
         starts = np.zeros(len(transitions), bool)
         starts[transitions.episode_starts()] = True
-        obs = transitions.observations
-        self.record_positions(epoch, obs[:, :2], starts, obs[starts])
+        self.record_positions(epoch, xy, starts, transitions.observations[starts, :start_features])
 
     def save_uncertainty_grid(self, epoch: int, grid: np.ndarray, resolution: int) -> None:
         """The model's state-uncertainty grid after `epoch` (maze tasks), kept in the summary for
         the epochs in GRID_EPOCHS (the ones the figures draw)."""
         if epoch in GRID_EPOCHS:
             self._edit_summary(lambda s: s.set_grid(epoch, grid, resolution))
+
+    def save_candidate_uncertainty(self, epoch: int, uncertainty: np.ndarray) -> None:
+        """Every rho-hat candidate's state uncertainty [C] under the model after `epoch` (the one
+        the next epoch's agent scores starts with), in the summary; replaces what the epoch had."""
+        u = np.asarray(uncertainty, np.float32)
+        if u.ndim != 1 or not 0 < len(u) <= MAX_CANDIDATES_KEPT:
+            raise ValueError(f"{self.root} epoch {epoch}: expect 1 to {MAX_CANDIDATES_KEPT} candidate "
+                             f"uncertainties [C], actually: shape {u.shape}")
+        self._edit_summary(lambda s: s.set_candidates(epoch, u))
+
+    def load_candidate_uncertainty(self, epoch: int) -> np.ndarray | None:
+        """The candidates' uncertainties [C] float32 after `epoch` (row i = rho-hat's row i), or None
+        where the summary keeps none for it (a task without a small pool, a run made before)."""
+        return self._read_summary().candidates.get(epoch)
 
     # --- the compact summary (summary.npz) ---
     @property
@@ -239,7 +262,8 @@ class RunDir:
         (str), `threshold`, `candidates_max_uncertainty` and `candidates_median_uncertainty`
         (NaN where the start came from rho), `travel_steps`, `travel_reached` (1, 0, or -1: no
         travel), `travel_target` (reach runs; NaN rows: no travel), and `start_observation`
-        [T, obs_dim] where the summary holds the epochs' positions (maze tasks)."""
+        [T, obs_dim or the task's `start_features`] where the summary holds the epochs' positions
+        (tasks with positions)."""
         summary = self._read_summary()
         epochs = sorted(summary.trajectories) if epoch is None else [epoch]
         if not epochs or any(e not in summary.trajectories for e in epochs):
@@ -429,6 +453,14 @@ class _Summary:
         self.positions: dict[int, dict[str, np.ndarray]] = {}
         self.grids: dict[int, tuple[np.ndarray, tuple[float, float]]] = {}  # epoch -> (levels, log range)
         self.grid_resolution: int | None = None
+        self.candidates: dict[int, np.ndarray] = {}  # epoch -> [C] float32 candidate uncertainties
+
+    def set_candidates(self, epoch: int, uncertainty: np.ndarray) -> None:
+        widths = {len(u) for e, u in self.candidates.items() if e != epoch}
+        if widths and widths != {len(uncertainty)}:
+            raise ValueError(f"Expect {widths.pop()} candidate uncertainties at every epoch of a run, "
+                             f"actually: {len(uncertainty)} at epoch {epoch}")
+        self.candidates[epoch] = uncertainty
 
     def set_grid(self, epoch: int, grid: np.ndarray, resolution: int) -> None:
         """Keep `grid` as the logarithm of its values on GRID_LEVELS levels between its smallest
@@ -457,7 +489,7 @@ class _Summary:
         return out
 
     def truncate(self, last_epoch: int) -> None:
-        for part in (self.trajectories, self.positions, self.grids):
+        for part in (self.trajectories, self.positions, self.grids, self.candidates):
             for epoch in [e for e in part if e > last_epoch]:
                 del part[epoch]
 
@@ -490,6 +522,10 @@ class _Summary:
             arrays["grids.resolution"] = np.int32(self.grid_resolution)
             arrays["grids.log_uncertainty"] = np.stack([self.grids[e][0] for e in epochs])
             arrays["grids.log_range"] = np.array([self.grids[e][1] for e in epochs], np.float64)
+        if self.candidates:
+            epochs = sorted(self.candidates)
+            arrays["candidates.epoch"] = np.array(epochs, np.int32)
+            arrays["candidates.uncertainty"] = np.stack([self.candidates[e] for e in epochs])  # [E, C]
 
         def write(tmp: Path) -> None:
             # An .npz (np.load reads it) compressed with LZMA: about a tenth smaller than deflate here.
@@ -520,6 +556,9 @@ class _Summary:
             for epoch, levels, (lo, hi) in zip(data["grids.epoch"], data["grids.log_uncertainty"],
                                                data["grids.log_range"], strict=True):
                 out.grids[int(epoch)] = (levels, (float(lo), float(hi)))
+        if "candidates.epoch" in data:
+            out.candidates = {int(e): u for e, u in zip(data["candidates.epoch"],
+                                                        data["candidates.uncertainty"], strict=True)}
         return out
 
 

@@ -109,6 +109,7 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
             if table:
                 md += [f"### {task}: score at every epoch", "", table, ""]
     md += _evolution_figures(grouped, out, evolution_epochs, evolution_variants)
+    md += _roundabout_figures(grouped, out)
     path = out / "report.md"
     atomic_write_text(path, "\n".join(md) + "\n")
     return path
@@ -235,9 +236,11 @@ def _evolution_figure(task_name: str, record, out: Path, show, offline_xy: dict)
     try:
         epochs = [run.load_positions(e) for e in range(1, n_epochs + 1)]
     except FileNotFoundError:
-        return []  # not a maze run, or positions not kept
+        return []  # positions not kept
     cfg = record.config
     task = get_task(task_name, num_samples=cfg.get("num_samples"), seed=cfg.get("dataset_seed", 0))
+    if not hasattr(task, "layout"):
+        return []  # not a maze (the roundabout's positions have their own figure)
     key = (task_name, cfg.get("num_samples"), cfg.get("dataset_seed", 0))
     if key not in offline_xy:
         offline_xy[key] = task.offline_dataset(progress=False).observations[:, :2]
@@ -246,3 +249,60 @@ def _evolution_figure(task_name: str, record, out: Path, show, offline_xy: dict)
     dataset_evolution_figure(task, offline_xy[key], epochs, grids, list(show), out / name,
                              title=f"{task_name}: {record.label} (seed {record.seed})")
     return [f"### Dataset evolution: {task_name}, {record.label}", "", f"![evolution]({name})", ""]
+
+
+# The methods of the roundabout figure, one panel each (the paper's figure), in this order.
+ROUNDABOUT_METHODS = ("finetune", "rnd", "active")
+
+
+def _roundabout_figures(grouped, out: Path) -> list[str]:
+    """For roundabout tasks, the paper's roundabout figure (`report.roundabout_plot`)."""
+    md = []
+    for task_name, by_label in sorted(grouped.items()):
+        if task_family(task_name) == "roundabout":
+            md += _roundabout_figure(task_name, by_label, out)
+    return md
+
+
+def _roundabout_figure(task_name: str, by_label: dict, out: Path) -> list[str]:
+    """The figure from the lowest seed of each of ROUNDABOUT_METHODS (its preset, else its first
+    variant) whose summary kept positions, and its markdown; [] where none did. The ring points
+    take their colour from active's epoch-0 candidate uncertainties (the model whose scores chose
+    its starts), else from the first panel's run that kept them."""
+    from activerl.report.roundabout_plot import roundabout_figure
+    from activerl.tasks import get_task
+
+    records = []
+    for method in ROUNDABOUT_METHODS:
+        labels = sorted((lb for lb, rs in by_label.items() if rs[0].method == method),
+                        key=lambda lb: (by_label[lb][0].variant != "", lb))
+        if labels:
+            records.append(by_label[labels[0]][0])
+    panels, shown = [], []
+    for record in records:
+        run = RunDir(record.path)
+        try:
+            epochs = [run.load_positions(e) for e in range(1, len(record.metrics))]
+        except FileNotFoundError:
+            continue  # made before the roundabout's positions were kept
+        if epochs:
+            panels.append((f"{record.label} (seed {record.seed})", epochs))
+            shown.append(record)
+    if not panels:
+        return []
+    ranked = sorted(shown, key=lambda r: r.method != "active")
+    coloured = next((r for r in ranked if RunDir(r.path).load_candidate_uncertainty(0) is not None), None)
+    uncertainty = None if coloured is None else RunDir(coloured.path).load_candidate_uncertainty(0)
+    cfg = shown[0].config
+    task = get_task(task_name, num_samples=cfg.get("num_samples"), seed=cfg.get("dataset_seed", 0))
+    offline_xy = task.positions(task.offline_dataset(progress=False).observations)
+    name = f"roundabout-{task_name}.png"
+    whose = ("none recorded" if coloured is None
+             else f"{coloured.label}'s {coloured.config.get('model')} model, seed {coloured.seed}")
+    roundabout_figure(task, offline_xy, uncertainty, whose, panels, out / name,
+                      title=f"{task_name}: where each method's collected trajectories went")
+    return [f"### {task_name}: where each method's collected trajectories went", "",
+            f"Left: the road, the offline data (grey) and the 8 candidate starts on the ring, coloured by "
+            f"the mean state uncertainty of their traffic draws after the offline phase ({whose}). Then "
+            f"one panel per method, its lowest seed: the trajectories it collected, coloured by epoch, "
+            f"their starts in red.", "", f"![roundabout]({name})", ""]

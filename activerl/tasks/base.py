@@ -50,6 +50,9 @@ class Task(abc.ABC):
     obs_dim: int
     act_dim: int
     sim_dim: int  # length of a simulator state vector
+    # The leading observation columns a run's summary keeps exactly at each trajectory's start
+    # (tasks with `positions`); None: the whole observation.
+    start_features: int | None = None
 
     @abc.abstractmethod
     def make_env(self, seed: int | None = None) -> ResettableEnv:
@@ -69,6 +72,18 @@ class Task(abc.ABC):
         pool = self.candidate_pool()
         idx = rng.integers(0, len(pool), size=n)
         return pool.sim_states[idx], pool.observations[idx]
+
+    def small_candidate_pool(self) -> Transitions | None:
+        """rho-hat where it is a small fixed pool of starts (the roundabout's 64), which a run's
+        compact summary scores whole after every epoch; None where rho-hat is a dataset's states."""
+        return None
+
+    def positions(self, observations: np.ndarray) -> np.ndarray | None:
+        """The planar (x, y) positions of observations [N, obs_dim] -> [N, 2], for the figures of
+        where collected data went; None for a task without them. A run's summary keeps each
+        trajectory's first observation exactly and reads its position off the first two
+        coordinates, so a task with positions leads its observations with them."""
+        return None
 
     def at_rest(self, sim_states: np.ndarray, observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The same candidates with every velocity set to zero (AgentConfig.start_at_rest), for a

@@ -223,6 +223,10 @@ class Maze2dTask(Task):
     def candidate_pool(self) -> Transitions:
         return self.full_dataset()
 
+    def positions(self, observations: np.ndarray) -> np.ndarray:
+        """The ball's (x, y): observations are [x, y, vx, vy]."""
+        return np.asarray(observations)[..., :2]
+
     def at_rest(self, sim_states: np.ndarray, observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Zero the (vx, vy) of sim states [qpos, qvel] and observations [x, y, vx, vy]."""
         sims, obs = np.array(sim_states, copy=True), np.array(observations, copy=True)

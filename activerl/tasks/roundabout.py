@@ -34,7 +34,14 @@ from activerl.datasets.cache import minari_root
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.base import ReferenceReturns, Task
 from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
-from activerl.tasks.roundabout_env import EXITS, OBS_DIM, RING_POINTS, RoundaboutDrivingEnv, ring_waypoint
+from activerl.tasks.roundabout_env import (
+    EGO_FEATURES,
+    EXITS,
+    OBS_DIM,
+    RING_POINTS,
+    RoundaboutDrivingEnv,
+    ring_waypoint,
+)
 from activerl.tasks.roundabout_expert import CRUISE_SPEED
 from activerl.tasks.roundabout_generator import DATA_EXITS, GENERATOR_VERSION, generate_roundabout
 from activerl.tasks.roundabout_state import HEADER_DIM, STATE_DIM
@@ -51,6 +58,9 @@ class RoundaboutTask(Task):
     obs_dim = OBS_DIM
     act_dim = 2
     sim_dim = STATE_DIM
+    # A run's summary keeps the ego's kinematics at each trajectory's start, not the 5 neighbours:
+    # 42 floats a start from rho held 137 of a finetune run's 157 KB (X = 5000, 8 epochs).
+    start_features = EGO_FEATURES
 
     def __init__(self, num_samples: int | None = None, seed: int = 0, data_root: str | Path | None = None):
         self.num_samples = DATASET_SIZE if num_samples is None else int(num_samples)
@@ -137,6 +147,14 @@ class RoundaboutTask(Task):
         if self._pool is None:
             self._pool = ring_candidates(self.make_env(), CANDIDATE_DRAWS, self.seed)
         return self._pool
+
+    def small_candidate_pool(self) -> Transitions:
+        """rho-hat's 64 rows: small and fixed, so each run's summary keeps their uncertainties."""
+        return self.candidate_pool()
+
+    def positions(self, observations: np.ndarray) -> np.ndarray:
+        """The ego's absolute (x, y) in highway-env's screen coordinates (y points south)."""
+        return np.asarray(observations)[..., :2]
 
     # --- scores ---
     @property

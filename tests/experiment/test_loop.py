@@ -25,6 +25,44 @@ def tiny_config(method="active", **kw):
 comparable = without_wall_clock
 
 
+@pytest.mark.parametrize("pool", [False, True])
+def test_an_epochs_record_keeps_positions_and_candidates_only_where_the_task_has_them(tmp_path, pool):
+    """write_epoch on the line task of tests/collect/fakes.py: no positions (`Task.positions` None),
+    and its candidates' uncertainties, as the agent scores them, only where its rho-hat is small."""
+    from activerl.collect import ActiveAgent, Collector
+    from activerl.datasets.replay_buffer import ReplayBuffer
+    from activerl.experiment.loop import _Run, write_epoch
+    from tests.collect.fakes import (
+        LEARNER_STATE,
+        MODEL_STATE,
+        LineTask,
+        agent_config,
+        line_learner,
+        line_model,
+    )
+
+    class SmallPoolLineTask(LineTask):
+        def small_candidate_pool(self):
+            return self.candidate_pool()
+
+    task = SmallPoolLineTask() if pool else LineTask()
+    saved = dict(save=lambda state, path: None)
+    learner, model = dataclasses.replace(line_learner(), **saved), dataclasses.replace(line_model(), **saved)
+    buffer = ReplayBuffer.from_transitions(task.offline_dataset(), extra_capacity=100)
+    agent = ActiveAgent(agent_config(), learner, LEARNER_STATE, model, MODEL_STATE, buffer, seed=0)
+    new, records = Collector(task, task.make_env(), agent).collect(30, first_episode_id=100)
+    r = _Run(None, RunDir(tmp_path), tmp_path, task, learner, model, None, task.offline_dataset(), None)
+    write_epoch(r, agent, {"epoch": 1, "env_steps": 30}, new, records, board=None)
+    assert list(r.dir.load_trajectories()["length"]) == [rec.length for rec in records]
+    with pytest.raises(FileNotFoundError, match="no collected positions for epoch 1"):
+        r.dir.load_positions(1)
+    kept = r.dir.load_candidate_uncertainty(1)
+    if pool:  # the fake's state uncertainty is x itself
+        np.testing.assert_array_equal(kept, task.candidate_pool().observations[:, 0])
+    else:
+        assert kept is None
+
+
 class KillAt(NullProgress):
     """Raises when a phase whose description starts with `prefix` begins (a kill mid-epoch)."""
 

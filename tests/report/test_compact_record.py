@@ -153,6 +153,28 @@ def test_a_grid_keeps_its_walls_and_its_logarithm_within_half_a_level(tmp_path):
         run.save_uncertainty_grid(GRID_EPOCHS[0], grid, 4)
 
 
+# --- Candidate uncertainties ---
+
+
+def test_candidate_uncertainties_read_back_per_epoch_and_go_with_a_truncation(tmp_path):
+    run = RunDir(tmp_path)
+    run.write_metrics([{"epoch": e} for e in range(3)])
+    u = np.random.default_rng(3).exponential(size=(3, 64)).astype(np.float32)
+    for epoch in range(3):
+        run.save_candidate_uncertainty(epoch, u[epoch])
+    assert all(np.array_equal(run.load_candidate_uncertainty(e), u[e]) for e in range(3))
+    assert run.load_candidate_uncertainty(3) is None
+    assert RunDir(tmp_path / "none").load_candidate_uncertainty(0) is None
+    run.save_candidate_uncertainty(1, u[0])  # a resumed epoch replaces what it had
+    run.truncate_metrics(1)
+    assert np.array_equal(run.load_candidate_uncertainty(1), u[0])
+    assert run.load_candidate_uncertainty(2) is None
+    with pytest.raises(ValueError, match="Expect 64 candidate uncertainties at every epoch .* 10 at"):
+        run.save_candidate_uncertainty(2, u[2, :10])
+    with pytest.raises(ValueError, match="epoch 2: expect 1 to 256 candidate uncertainties"):
+        run.save_candidate_uncertainty(2, np.zeros(300))
+
+
 # --- A tiny run, as a clean clone holds it ---
 
 
@@ -204,6 +226,7 @@ def test_a_tiny_runs_summary_holds_its_collection(tiny_run):
         p = clone.load_positions(epoch)
         assert p.steps == len(full) and p.starts.sum() == len(starts) == mine.sum()
         assert np.array_equal(p.xy[p.starts], full.observations[starts, :2])
+    assert clone.load_candidate_uncertainty(0) is None  # a maze's rho-hat is its dataset: not scored whole
     kept = [e for e in range(cfg.epochs + 1) if e in GRID_EPOCHS]
     assert all(clone.load_uncertainty_grid(e) is not None for e in kept)
     assert all(clone.load_uncertainty_grid(e) is None for e in range(cfg.epochs + 1) if e not in kept)
