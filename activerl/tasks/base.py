@@ -32,6 +32,15 @@ class ResettableEnv(gym.Env):
         """The current simulator state (qpos then qvel), as `reset_to` accepts it."""
 
 
+def seeded(env: gym.Env, seed: int | None) -> gym.Env:
+    """`env` as `Task.make_env(seed)` returns it: reset with `seed` and its action space seeded
+    (so sampled random actions repeat), or untouched when `seed` is None."""
+    if seed is not None:
+        env.reset(seed=seed)
+        env.action_space.seed(seed)
+    return env
+
+
 @dataclasses.dataclass(frozen=True)
 class ReferenceReturns:
     random: float

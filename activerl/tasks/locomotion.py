@@ -31,7 +31,7 @@ from activerl.datasets import minari_io
 from activerl.datasets.cache import minari_root
 from activerl.datasets.transforms import subsample_episodes
 from activerl.datasets.transitions import Transitions
-from activerl.tasks.base import ReferenceReturns, Task
+from activerl.tasks.base import ReferenceReturns, Task, seeded
 from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
 from activerl.tasks.locomotion_env import ENVS, HORIZON, LocomotionEnv, locomotion_spec
 from activerl.tasks.locomotion_generator import GENERATOR_VERSION, generate_locomotion
@@ -70,11 +70,7 @@ class LocomotionTask(Task):
 
     # --- environment ---
     def make_env(self, seed: int | None = None) -> LocomotionEnv:
-        env = LocomotionEnv(self.env, self.horizon)
-        if seed is not None:
-            env.reset(seed=seed)
-            env.action_space.seed(seed)
-        return env
+        return seeded(LocomotionEnv(self.env, self.horizon), seed)
 
     # --- datasets ---
     @property

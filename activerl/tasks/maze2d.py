@@ -25,7 +25,7 @@ from activerl.datasets import minari_io
 from activerl.datasets.cache import minari_root
 from activerl.datasets.transforms import prune_region
 from activerl.datasets.transitions import Transitions
-from activerl.tasks.base import ReferenceReturns, ResettableEnv, Task
+from activerl.tasks.base import ReferenceReturns, ResettableEnv, Task, seeded
 from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
 from activerl.tasks.maze_generator import GOAL_RADIUS, d4rl_reset_state, generate_maze2d
 from activerl.tasks.maze_layouts import LAYOUTS, PRUNE_REGIONS, MazeLayout, PruneRegion
@@ -147,11 +147,7 @@ class Maze2dTask(Task):
 
     # --- environment ---
     def make_env(self, seed: int | None = None) -> Maze2dEnv:
-        env = Maze2dEnv(self.maze, self.horizon)
-        if seed is not None:
-            env.reset(seed=seed)
-            env.action_space.seed(seed)
-        return env
+        return seeded(Maze2dEnv(self.maze, self.horizon), seed)
 
     def inside_region(self, observations: np.ndarray) -> np.ndarray:
         """True where an observation's (x, y) lies in the pruned region (False if unpruned)."""

@@ -32,7 +32,7 @@ import numpy as np
 from activerl.datasets import minari_io
 from activerl.datasets.cache import minari_root
 from activerl.datasets.transitions import Transitions
-from activerl.tasks.base import ReferenceReturns, Task
+from activerl.tasks.base import ReferenceReturns, Task, seeded
 from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
 from activerl.tasks.roundabout_env import (
     EGO_FEATURES,
@@ -75,11 +75,7 @@ class RoundaboutTask(Task):
 
     # --- environment ---
     def make_env(self, seed: int | None = None) -> RoundaboutDrivingEnv:
-        env = RoundaboutDrivingEnv(**ENV_KWARGS)
-        if seed is not None:
-            env.reset(seed=seed)
-            env.action_space.seed(seed)
-        return env
+        return seeded(RoundaboutDrivingEnv(**ENV_KWARGS), seed)
 
     # --- datasets ---
     @property
