@@ -40,9 +40,9 @@ from activerl.tasks.antmaze_env import (
     RESET_QVEL_NOISE,
     SIM_DIM,
     TIMESTEP,
-    TORQUE_LIMIT,
     build_ant_maze_model,
     flipped,
+    step_ant,
 )
 from activerl.tasks.base import ResettableEnv
 
@@ -138,14 +138,8 @@ class AntWalkerEnv(ResettableEnv):
         return np.concatenate([self.data.qpos, self.data.qvel])
 
     def step(self, action):
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != (NU,):
-            raise ValueError(f"ant-walker: action must have shape ({NU},), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"ant-walker: action {a.tolist()} at step {self._t} is not finite")
         xy = self.data.qpos[:2].copy()
-        self.data.ctrl[:] = TORQUE_LIMIT * np.clip(a, -1.0, 1.0)
-        mujoco.mj_step(self.model, self.data, nstep=FRAME_SKIP)
+        step_ant(self.model, self.data, action, "ant-walker", self._t)
         self._t += 1
         reward = float((self.data.qpos[:2] - xy) @ self.direction / DT)
         info = self._info()  # the direction this step was scored on

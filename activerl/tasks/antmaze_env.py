@@ -173,6 +173,18 @@ def flipped(qpos: np.ndarray) -> np.ndarray:
     return q[..., 0] ** 2 + q[..., 3] ** 2 < q[..., 1] ** 2 + q[..., 2] ** 2
 
 
+def step_ant(model, data, action, label: str, t: int) -> None:
+    """One policy step of the ant: `action` in [-1, 1]^8 (clipped) scaled to the +-30 torques, then
+    FRAME_SKIP physics steps. A wrong shape or a non-finite action raises, naming `label` and step `t`."""
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != (NU,):
+        raise ValueError(f"{label}: action must have shape ({NU},), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{label}: action {a.tolist()} at step {t} is not finite")
+    data.ctrl[:] = TORQUE_LIMIT * np.clip(a, -1.0, 1.0)
+    mujoco.mj_step(model, data, nstep=FRAME_SKIP)
+
+
 class AntMazeEnv(ResettableEnv):
     """One of `ANTMAZES` with D4RL's antmaze evaluation protocol. `maze` is "umaze", "medium" or
     "large".
@@ -258,13 +270,7 @@ class AntMazeEnv(ResettableEnv):
         return np.concatenate([self.data.qpos, self.data.qvel])
 
     def step(self, action):
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != (NU,):
-            raise ValueError(f"antmaze-{self.maze}: action must have shape ({NU},), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"antmaze-{self.maze}: action {a.tolist()} at step {self._t} is not finite")
-        self.data.ctrl[:] = TORQUE_LIMIT * np.clip(a, -1.0, 1.0)
-        mujoco.mj_step(self.model, self.data, nstep=FRAME_SKIP)
+        step_ant(self.model, self.data, action, f"antmaze-{self.maze}", self._t)
         self._t += 1
         info = self._info()
         reward = 1.0 if info["success"] else 0.0
