@@ -330,7 +330,7 @@ def run_seed(task, task_name, name, config, seed, args, data, spec, probe, run_d
 
 
 def metrics_table(run_dirs: dict, seeds: list[int]) -> list[str]:
-    """Per chunk, the seed mean of each metric, ours / d3rlpy."""
+    """Per chunk, the seed mean of each metric, ours / d3rlpy ("-" for a side without that chunk)."""
     names = ("critic/loss", "probe/q", "probe/bc_error")
     per_side = {}
     for side in ("ours", "d3rlpy"):
@@ -342,11 +342,12 @@ def metrics_table(run_dirs: dict, seeds: list[int]) -> list[str]:
         per_side[side] = rows
     lines = ["| updates | " + " | ".join(f"{n} ours / d3rlpy" for n in names) + " |",
              "|---|" + "---|" * len(names)]
-    for steps in sorted(set(per_side["ours"]) & set(per_side["d3rlpy"])):
+    for steps in sorted(set(per_side["ours"]) | set(per_side["d3rlpy"])):
         cells = []
         for n in names:
-            vals = [np.mean([c.get(n, np.nan) for c in per_side[side][steps]]) for side in ("ours", "d3rlpy")]
-            cells.append(f"{vals[0]:.4g} / {vals[1]:.4g}")
+            vals = [f"{np.mean([c.get(n, np.nan) for c in per_side[side][steps]]):.4g}"
+                    if steps in per_side[side] else "-" for side in ("ours", "d3rlpy")]
+            cells.append(f"{vals[0]} / {vals[1]}")
         lines.append(f"| {steps} | " + " | ".join(cells) + " |")
     return lines
 

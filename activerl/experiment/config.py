@@ -40,6 +40,8 @@ FIELDS_ADDED_LATER = frozenset({
     # issue 45 (parity with d3rlpy): the initial weights, and IQL's log-std form and update order
     *((cls, "network_init") for cls in ("TD3BCConfig", "IQLConfig", "CQLConfig", "BCConfig", "SACConfig")),
     ("IQLConfig", "log_std_sigmoid"), ("IQLConfig", "q_target_after_value_step"),
+    # issue 47: CQL's reward transform (IQL's two fields)
+    ("CQLConfig", "reward_scale"), ("CQLConfig", "reward_shift"),
 })
 
 

@@ -4,7 +4,8 @@ Paper: Kumar, Zhou, Tucker & Levine, "Conservative Q-Learning for Offline Reinfo
 Learning", NeurIPS 2020, https://arxiv.org/abs/2006.04779.
 Reference code: https://github.com/aviralkumar2907/CQL (CQL(H), `min_q_version=3`).
 
-    critic_i: (r + gamma (1 - d) min_j Q_targ_j(s', a'))^2 error, a' ~ pi(s'),
+    critic_i: (r' + gamma (1 - d) min_j Q_targ_j(s', a'))^2 error, a' ~ pi(s'),
+              r' = r * reward_scale + reward_shift,
               + cql_alpha * (temp * logsumexp_a(Q_i(s, a) / temp) - Q_i(s, a_data))
     actor:    E[ alpha log pi(a|s) - min_i Q_i(s, a) ],  alpha tuned to entropy -|A| (SAC)
 
@@ -74,6 +75,10 @@ class CQLConfig:
     cql_target_gap: float = 10.0
     # learning rate of log alpha' in the Lagrange variant
     cql_alpha_lr: float = 3e-4
+    # rewards enter the TD target as r * reward_scale + reward_shift (sparse 0/1 rewards sit
+    # below the penalty's pull on Q: Cal-QL's antmaze recipe scales them by 10)
+    reward_scale: float = 1.0
+    reward_shift: float = 0.0
     # --- SAC ---
     discount: float = 0.99
     # Polyak factor of the target critics
@@ -155,7 +160,8 @@ def critic_loss(params, state: CQLState, batch: Batch, key: jax.Array) -> tuple[
     # --- Bellman target ---
     next_actions, _ = pi_next.sample_and_log_prob(target_key)
     next_q = critic_network(cfg).apply(state.target_critic, batch.next_observations, next_actions).min(0)
-    target = jax.lax.stop_gradient(batch.rewards + cfg.discount * (1.0 - batch.terminals) * next_q)
+    rewards = batch.rewards * cfg.reward_scale + cfg.reward_shift
+    target = jax.lax.stop_gradient(rewards + cfg.discount * (1.0 - batch.terminals) * next_q)
 
     # --- CQL proposals: uniform, pi(.|s), pi(.|s'), each with its log-density ---
     rand = jax.random.uniform(rand_key, (n, b, a_dim), minval=-1.0, maxval=1.0)

@@ -122,7 +122,8 @@ def make_algo(name: str, config, spec: DataSpec, fit_scaler: bool = False):
         # d3rlpy's CQL is the Lagrange form 5 * (gap - 10) scaled by a tuned alpha'; with
         # alpha_learning_rate 0 alpha' stays 1 and the penalty's gradient is cql_alpha * gap's.
         cfg = d3rlpy.algos.CQLConfig(
-            **common, actor_learning_rate=config.actor_lr, critic_learning_rate=config.critic_lr,
+            **common, reward_scaler=_reward_scaler(config.reward_scale, config.reward_shift),
+            actor_learning_rate=config.actor_lr, critic_learning_rate=config.critic_lr,
             temp_learning_rate=config.entropy_lr,
             alpha_learning_rate=config.cql_alpha_lr if config.cql_lagrange else 0.0,
             actor_encoder_factory=_encoder(config.hidden_dims),

@@ -119,3 +119,35 @@ def test_parity_benchmark_scores_on_d4rl_scale_where_it_can_and_counts_exits():
     assert parity.outcome_line(roundabout, results) == \
         "ours east 75% west 0% other 25%; d3rlpy east 0% west 50% other 50%"
     assert parity.outcome_line(get_task("maze2d-medium"), results) == ""
+
+
+def test_cql_reward_transform_is_the_update_on_transformed_rewards():
+    """reward_scale and reward_shift act on the TD target alone: the update with (2, 0.5) equals
+    the default update on rewards 2 r + 0.5, and differs from the default on r."""
+    r = np.random.default_rng(0)
+    batch = Batch(observations=jnp.asarray(r.normal(size=(8, 3)), jnp.float32),
+                  actions=jnp.asarray(r.uniform(-1, 1, size=(8, 2)), jnp.float32),
+                  rewards=jnp.asarray(r.integers(0, 2, size=8), jnp.float32),
+                  next_observations=jnp.asarray(r.normal(size=(8, 3)), jnp.float32),
+                  terminals=jnp.zeros(8, jnp.float32))
+    key = jax.random.PRNGKey(1)
+    scaled = cql.init(jax.random.PRNGKey(0), SPEC, cql.CQLConfig(reward_scale=2.0, reward_shift=0.5))
+    plain = cql.init(jax.random.PRNGKey(0), SPEC, cql.CQLConfig())
+    _, a = cql.update(scaled, batch, key)
+    _, b = cql.update(plain, batch.replace(rewards=batch.rewards * 2.0 + 0.5), key)
+    _, c = cql.update(plain, batch, key)
+    assert float(a["critic/bellman"]) == pytest.approx(float(b["critic/bellman"]), rel=1e-6)
+    assert float(a["critic/bellman"]) != pytest.approx(float(c["critic/bellman"]), rel=1e-3)
+    assert "reward_scale" not in key_dict(cql.CQLConfig())
+
+
+def test_parity_metrics_table_shows_a_side_that_did_not_run_as_a_dash(tmp_path):
+    """An ours-only run (`--sides ours`) still gets its training metrics printed."""
+    import json
+    parity = load_benchmark("learner_parity")
+    ours = tmp_path / "ours_variant"
+    (ours / "seed0" / "ours").mkdir(parents=True)
+    (ours / "seed0" / "ours" / "chunks.json").write_text(json.dumps(
+        [{"steps": 100, "critic/loss": 2.0, "probe/q": -3.0, "probe/bc_error": 0.5}]))
+    lines = parity.metrics_table({"ours": ours, "d3rlpy": tmp_path / "none"}, [0])
+    assert lines[2] == "| 100 | 2 / - | -3 / - | 0.5 / - |"
