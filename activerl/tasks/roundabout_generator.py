@@ -14,8 +14,9 @@ it (a fresh env per shard), so an episode depends on `seed` and k alone. The wor
 shards of `episodes_per_shard` episodes (shard i = episodes i*E .. i*E + E - 1), each run in one
 process and written to `work_dir/shard-<i>.npz` atomically; shards already there are read rather
 than run again, so a killed generation resumes where it stopped, and `workers` processes run
-shards side by side. The dataset is the shards' episodes in order, cut at `num_samples`: the same
-arrays however many workers ran, however many times it was stopped, and whatever the shard size.
+shards side by side (`activerl.datasets.episode_shards`). The dataset is the shards' episodes in
+order, cut at `num_samples`: the same arrays however many workers ran, however many times it was
+stopped, and whatever the shard size.
 
 Two checks stop a generation with `ExpertDataError` naming the episode or the counts: an episode
 that leaves by the west exit, and an expert that crashes in `MAX_CRASH_FRACTION` of the episodes or
@@ -25,8 +26,7 @@ data). The same seed gives byte-identical arrays.
 
 from __future__ import annotations
 
-import contextlib
-import logging
+import functools
 import math
 import os
 import tempfile
@@ -34,8 +34,15 @@ from pathlib import Path
 
 import numpy as np
 
+from activerl.datasets.episode_shards import (
+    SHARD_SETTINGS,  # noqa: F401  (the work dir's settings file, named here for the tests)
+    assemble,
+    open_work_dir,
+    run_shards,
+    shard_path,  # noqa: F401
+    write_shard,
+)
 from activerl.datasets.transitions import Transitions
-from activerl.files import atomic_write_json, atomic_write_with, read_json
 from activerl.tasks.roundabout_env import EXIT_NODES, OBS_DIM, RoundaboutDrivingEnv
 from activerl.tasks.roundabout_expert import RouteExpert
 from activerl.tasks.roundabout_state import STATE_DIM
@@ -48,13 +55,9 @@ MAX_CRASH_FRACTION = 0.01  # the expert must crash in fewer episodes than this
 DEFAULT_ENV_KWARGS = {"traffic": True, "start_noise": True}
 # At most ~3,000 transitions, ~20 s on one core: what a kill can lose per worker.
 SHARD_EPISODES = 50
-SHARD_SETTINGS = "shards.json"  # in the work dir: the settings its shards were made with
-# One thread per worker process: the env is small numpy work that threads only slow down.
-WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 # A shard's arrays: rows of its episodes, plus one `lengths` and `outcomes` entry per episode.
 ROW_FIELDS = ("observations", "next_observations", "actions", "rewards", "sim_states", "terminals",
               "timeouts")
-_log = logging.getLogger(__name__)
 
 
 class ExpertDataError(ValueError):
@@ -118,10 +121,6 @@ def run_episodes(env: RoundaboutDrivingEnv, seeds: list[int], first: int,
             "outcomes": np.array(outcomes)}
 
 
-def shard_path(work_dir: str | os.PathLike, index: int) -> Path:
-    return Path(work_dir) / f"shard-{index:06d}.npz"
-
-
 def generate_shard(index: int, seed: int, episodes_per_shard: int, exits: tuple[str, ...],
                    env_kwargs: dict, work_dir: str | os.PathLike) -> tuple[int, np.ndarray, list[str]]:
     """Run shard `index` in a fresh env and write it to `shard_path(work_dir, index)` (atomically);
@@ -129,55 +128,13 @@ def generate_shard(index: int, seed: int, episodes_per_shard: int, exits: tuple[
     first = index * episodes_per_shard
     arrays = run_episodes(RoundaboutDrivingEnv(**env_kwargs), episode_seeds(seed, first, episodes_per_shard),
                           first, exits)
-    atomic_write_with(shard_path(work_dir, index), lambda p: np.savez(p, **arrays))
-    return index, arrays["lengths"], arrays["outcomes"].tolist()
-
-
-def read_shard(path: Path, episodes_per_shard: int) -> tuple[dict[str, np.ndarray] | None, str]:
-    """(the shard's arrays, "") if the file reads and holds `episodes_per_shard` whole episodes,
-    else (None, why not)."""
-    try:
-        with np.load(path) as z:
-            arrays = {k: z[k] for k in z.files}
-    # A damaged zip raises from anywhere in zipfile, zlib or numpy's header parser: each means the
-    # same here, run the shard again.
-    except Exception as e:
-        return None, f"cannot be read ({type(e).__name__}: {e})"
-    missing = sorted({*ROW_FIELDS, "lengths", "outcomes"} - set(arrays))
-    if missing:
-        return None, f"has no field {', '.join(missing)}"
-    lengths = arrays["lengths"]
-    if len(lengths) != episodes_per_shard or len(arrays["outcomes"]) != episodes_per_shard:
-        return None, f"holds {len(lengths)} episodes, expected {episodes_per_shard}"
-    rows = {f: len(arrays[f]) for f in ROW_FIELDS}
-    if set(rows.values()) != {int(lengths.sum())}:
-        return None, f"has rows {rows} for episodes of {int(lengths.sum())} steps in all"
-    return arrays, ""
+    return write_shard(work_dir, index, arrays)
 
 
 def shard_episodes(num_samples: int, horizon: int) -> int:
     """Episodes per shard: `SHARD_EPISODES`, fewer for a dataset that fits in fewer episodes of a
     whole horizon (so a small one runs few episodes it will not keep)."""
     return max(1, min(SHARD_EPISODES, math.ceil(num_samples / horizon)))
-
-
-def _open_work_dir(work_dir: Path, settings: dict) -> None:
-    """Make `work_dir` hold shards of `settings`: shards made by other settings are removed."""
-    work_dir.mkdir(parents=True, exist_ok=True)
-    recorded = work_dir / SHARD_SETTINGS
-    if recorded.is_file():
-        try:
-            old = read_json(recorded)
-        except ValueError:
-            old = None
-        if old == settings:
-            return
-        stale = sorted(work_dir.glob("shard-*.npz"))
-        _log.warning("%s records shards made by %s, not %s; removing its %d shards", recorded, old, settings,
-                     len(stale))
-        for path in stale:
-            path.unlink()
-    atomic_write_json(recorded, settings)
 
 
 class _Tally:
@@ -211,73 +168,6 @@ class _Tally:
                 self.progress.advance(min(self.kept + length, self.num_samples) - self.kept)
             self.kept += length
         self.shards += 1
-
-
-@contextlib.contextmanager
-def _environ(updates: dict[str, str]):
-    """`os.environ` with `updates` while the block runs (what spawned children inherit)."""
-    old = {k: os.environ.get(k) for k in updates}
-    os.environ.update(updates)
-    try:
-        yield
-    finally:
-        for k, v in old.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-
-
-def _run_shards(tally: _Tally, shard: dict, workers: int) -> None:
-    """Fill `tally` shard by shard: each read from the work dir if there, else run (in this
-    process for one worker, else in `workers` spawned processes). shard: `generate_shard`'s
-    arguments but the index."""
-    work_dir, episodes_per_shard = Path(shard["work_dir"]), shard["episodes_per_shard"]
-
-    def stored(index: int) -> tuple[np.ndarray, list[str]] | None:
-        path = shard_path(work_dir, index)
-        if not path.is_file():
-            return None
-        arrays, problem = read_shard(path, episodes_per_shard)
-        if arrays is None:
-            _log.warning("%s %s; running the shard again", path, problem)
-            path.unlink()
-            return None
-        return arrays["lengths"], arrays["outcomes"].tolist()
-
-    if workers == 1:
-        while not tally.full:
-            found = stored(tally.shards)
-            tally.add(*(found if found is not None else generate_shard(tally.shards, **shard)[1:]))
-        return
-
-    import multiprocessing
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-
-    ready: dict[int, tuple] = {}  # shards read or finished, not yet counted (they finish out of order)
-    running: set = set()
-    index = 0
-    # A worker that dies raises BrokenProcessPool here (multiprocessing.Pool would wait forever).
-    # The pool starts its processes at submit, so the environment holds for the whole block.
-    spawn = multiprocessing.get_context("spawn")
-    with _environ(WORKER_ENV), ProcessPoolExecutor(workers, mp_context=spawn) as pool:
-        while True:
-            while tally.shards in ready and not tally.full:
-                tally.add(*ready.pop(tally.shards))
-            if tally.full:
-                break  # a shard still running ends past the data: the pool waits for it, unused
-            if len(running) < workers:  # a free worker: the next shard in order
-                found = stored(index)
-                if found is not None:
-                    ready[index] = found
-                else:
-                    running.add(pool.submit(generate_shard, index, **shard))
-                index += 1
-                continue
-            finished, running = wait(running, return_when=FIRST_COMPLETED)
-            for future in finished:
-                i, lengths, outcomes = future.result()  # raises what the shard raised
-                ready[i] = (lengths, outcomes)
 
 
 def generate_roundabout(num_samples: int, seed: int, exits: tuple[str, ...] = DATA_EXITS,
@@ -317,14 +207,15 @@ def generate_roundabout(num_samples: int, seed: int, exits: tuple[str, ...] = DA
             return generate_roundabout(num_samples, seed, exits, env_kwargs, progress, workers, tmp,
                                        episodes_per_shard)
     work_dir = Path(work_dir)
-    _open_work_dir(work_dir, {"generator_version": GENERATOR_VERSION, "seed": seed, "exits": list(exits),
+    open_work_dir(work_dir, {"generator_version": GENERATOR_VERSION, "seed": seed, "exits": list(exits),
                               "env_kwargs": env_kwargs, "episodes_per_shard": episodes_per_shard})
     if progress is not None:
         progress.phase(f"generating roundabout ({' / '.join(exits)} exits, {workers} "
                        f"worker{'s' if workers > 1 else ''})", num_samples)
     tally = _Tally(num_samples, seed, exits, episodes_per_shard, progress)
-    _run_shards(tally, {"seed": seed, "episodes_per_shard": episodes_per_shard, "exits": exits,
-                        "env_kwargs": env_kwargs, "work_dir": str(work_dir)}, workers)
+    run_shard = functools.partial(generate_shard, seed=seed, episodes_per_shard=episodes_per_shard,
+                                  exits=exits, env_kwargs=env_kwargs, work_dir=str(work_dir))
+    run_shards(tally, run_shard, work_dir, episodes_per_shard, ROW_FIELDS, workers)
     crashed = tally.outcomes.get("crashed", 0)
     if crashed >= MAX_CRASH_FRACTION * tally.episodes:
         raise ExpertDataError(f"roundabout data (seed {seed}): the expert crashed in {crashed} of "
@@ -338,24 +229,6 @@ def generate_roundabout(num_samples: int, seed: int, exits: tuple[str, ...] = DA
 
 def _assemble(work_dir: Path, shards: int, num_samples: int, episodes_per_shard: int,
               seed: int) -> Transitions:
-    """Shards 0 .. shards - 1's rows in order, cut at `num_samples` (the cut episode timed out)."""
-    n = num_samples
-    out = {**_empty_rows(n), "episode_ids": np.empty(n, np.int64)}
-    row = 0
-    for index in range(shards):
-        path = shard_path(work_dir, index)
-        arrays, problem = read_shard(path, episodes_per_shard)
-        if arrays is None:
-            raise ValueError(f"roundabout data: shard {path} {problem}; delete it and generate again")
-        lengths = arrays.pop("lengths")
-        first = index * episodes_per_shard
-        arrays["episode_ids"] = np.repeat(np.arange(first, first + len(lengths), dtype=np.int64), lengths)
-        take = min(int(lengths.sum()), n - row)
-        for field, column in out.items():
-            column[row:row + take] = arrays[field][:take]
-        row += take
-    if row != n:
-        raise AssertionError(f"roundabout data: shards 0-{shards - 1} hold {row} rows, expected {n}")
-    if not (out["terminals"][-1] or out["timeouts"][-1]):
-        out["timeouts"][-1] = True  # the cut last episode
+    out = assemble(work_dir, shards, num_samples, episodes_per_shard, _empty_rows(num_samples),
+                   "roundabout data")
     return Transitions(**out, source=f"<generated roundabout, {num_samples} samples, seed {seed}>")
