@@ -70,14 +70,17 @@ FAMILY_PRESETS = {
                                                     "maze2d-large": 16})),
         FamilyPreset("locomotion", learner="td3bc", epsilon=0.25, noise_scale=0.1,
                      epochs=types.MappingProxyType({"": 10})),
-        # The paper's CARLA roundabout: CQL (section 4), epochs not given (8, as antmaze's). CQL's
-        # actor is stochastic, so exploration uses `stochastic_epsilon` and the policy's own samples.
-        # 4 sampled actions per proposal and 128-wide networks for the 42-dim observation: 82
-        # updates/s against the defaults' 12 on this CPU (benchmarks/RESULTS.md, CQL settings);
-        # that this CQL learns what the full one does is issue 47's check.
-        FamilyPreset("roundabout", learner="cql", epsilon=0.5, noise_scale=0.3,
+        # The paper's CARLA roundabout, with IQL at its sparse-reward (antmaze) settings, not the
+        # paper's CQL: on this data CQL's Q falls without bound (ours and d3rlpy's alike) and its
+        # policy takes the east exit in 0-25% of episodes; IQL takes it in 100% (issue 47,
+        # docs/findings.md#roundabout-learner). No reward shift: a crash ends the episode too, so a
+        # per-step penalty would reward crashing. 128-wide networks for the 42-dim observation.
+        # Epochs: not given (8, as antmaze's). IQL's actor is stochastic, so exploration uses
+        # `stochastic_epsilon` and the policy's own samples.
+        FamilyPreset("roundabout", learner="iql", epsilon=0.5, noise_scale=0.3,
                      epochs=types.MappingProxyType({"": 8}),
-                     learner_config=types.MappingProxyType({"cql_n_actions": 4, "hidden_dims": (128, 128)})),
+                     learner_config=types.MappingProxyType({"expectile": 0.9, "temperature": 10.0,
+                                                            "hidden_dims": (128, 128)})),
     )
 }
 

@@ -77,8 +77,9 @@ def test_a_family_preset_sets_its_learners_fields_under_the_method_and_the_user(
     assert other.learner_config.tau == type(other.learner_config)().tau
 
 
-def test_the_roundabout_runs_the_cheaper_cql_with_the_policys_own_samples():
+def test_the_roundabout_runs_iql_at_its_sparse_reward_settings_with_the_policys_own_samples():
     cfg = make_config("roundabout", "active")
-    assert cfg.learner == "cql" and cfg.epochs == 8
-    assert (cfg.learner_config.cql_n_actions, cfg.learner_config.hidden_dims) == (4, (128, 128))
+    assert cfg.learner == "iql" and cfg.epochs == 8
+    lc = cfg.learner_config
+    assert (lc.expectile, lc.temperature, lc.hidden_dims, lc.reward_shift) == (0.9, 10.0, (128, 128), 0.0)
     assert cfg.agent.exploration.noise_scale == 0.0  # a stochastic actor explores with its samples
