@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from activerl.datasets.transitions import DataSpec
 from activerl.tasks.ant_controller import SHIPPED_NAME, AntWaypointController
 from activerl.tasks.ant_walker_env import DT, OBS_DIM, AntWalkerEnv, healthy, observation
 from activerl.tasks.antmaze_env import NQ, AntMazeEnv
-from activerl.tasks.behavior_policy import BehaviorPolicy, shipped_policy_path
+from activerl.tasks.behavior_policy import shipped_policy_path
+from tests.tasks.ant_helpers import tiny_walker_policy
 
 
 @pytest.fixture(scope="module")
@@ -136,18 +136,6 @@ def test_bad_input_is_refused(env):
 # --- The controller: AntMaze observation + waypoint -> the walker's input ---
 
 
-def _tiny_policy(obs_dim=OBS_DIM):
-    """A random 2x16 tanh-Gaussian MLP (what `BehaviorPolicy.from_sac` would give)."""
-    rng = np.random.default_rng(0)
-    dims = [obs_dim, 16, 16, 16]
-    layers = tuple((rng.normal(0, 0.3, (a, b)).astype(np.float32), np.zeros(b, np.float32))
-                   for a, b in zip(dims[:-1], dims[1:], strict=True))
-    spec = DataSpec(obs_dim=obs_dim, act_dim=8, action_low=(-1.0,) * 8, action_high=(1.0,) * 8,
-                    obs_mean=(0.0,) * obs_dim, obs_std=(1.0,) * obs_dim)
-    return BehaviorPolicy(layers=layers, spec=spec, normalize_obs=False, log_std_min=-20.0, log_std_max=2.0,
-                          env="ant-walker", info={})
-
-
 def test_controller_feeds_the_walker_the_unit_vector_to_the_waypoint():
     maze = AntMazeEnv("medium")
     obs = np.stack([maze.reset(seed=i)[0] for i in range(3)])
@@ -162,7 +150,7 @@ def test_controller_feeds_the_walker_the_unit_vector_to_the_waypoint():
     wobs, _ = walker.reset_to(np.asarray(obs[0], np.float64), direction=[3.0, 4.0])
     np.testing.assert_allclose(x[0], wobs, atol=1e-6)
 
-    controller = AntWaypointController(_tiny_policy())
+    controller = AntWaypointController(tiny_walker_policy())
     actions = controller.act(obs, waypoints)
     assert actions.shape == (3, 8) and np.all(np.abs(actions) <= 1.0)
     np.testing.assert_allclose(actions, controller.policy.act(x), atol=1e-6)
@@ -178,7 +166,7 @@ def test_controller_refuses_what_it_cannot_follow():
     with pytest.raises(ValueError, match=r"shape \[B, 29\]"):
         AntWaypointController.policy_input(obs[0], [1.0, 1.0])
     with pytest.raises(ValueError, match="the walking ant maps 29 -> 8"):
-        AntWaypointController(_tiny_policy(obs_dim=27))
+        AntWaypointController(tiny_walker_policy(obs_dim=27))
 
 
 @pytest.mark.skipif(not shipped_policy_path(SHIPPED_NAME).is_file(),
