@@ -27,8 +27,8 @@ class Make:
     num_samples: int | None = None  # size of the generated full dataset (default: D4RL's)
     seed: int = 0  # generator seed
     force: bool = False  # regenerate even if the cached dataset exists
-    # processes generating the data, each single-threaded (the roundabout's generator; a stopped
-    # roundabout generation resumes from its finished shards when run again)
+    # processes generating the data, each single-threaded (the roundabout's and the antmaze's
+    # generators; a stopped generation resumes from its finished shards when run again)
     workers: int = 1
 
 
@@ -65,13 +65,13 @@ def _make(cmd: Make) -> int:
     if cmd.workers < 1:
         raise ValueError(f"Expect `--workers` to be at least 1, actually: {cmd.workers}")
     task = get_task(cmd.task, num_samples=cmd.num_samples, seed=cmd.seed)
-    if cmd.workers > 1 and task.family != "roundabout":
-        raise ValueError(f"`--workers {cmd.workers}`: only the roundabout's generator runs in several "
-                         f"processes; {task.name} is {task.family}")
+    if cmd.workers > 1 and not task.parallel_generation:
+        raise ValueError(f"`--workers {cmd.workers}`: {task.name}'s generator ({task.family}) runs in one "
+                         f"process; the roundabout's and the antmaze's run in several")
     if cmd.force:
         for dataset_id in {task.dataset_id, task.full_dataset_id}:
             shutil.rmtree(minari_io.dataset_path(dataset_id, task.data_root), ignore_errors=True)
-    full = task.full_dataset(workers=cmd.workers) if task.family == "roundabout" else task.full_dataset()
+    full = task.full_dataset(workers=cmd.workers) if task.parallel_generation else task.full_dataset()
     data = task.offline_dataset()
     print(f"{task.full_dataset_id}: {len(full):,} transitions")
     if task.dataset_id != task.full_dataset_id:

@@ -135,7 +135,7 @@ def _episodes(t: Transitions) -> list[tuple[int, int]]:
     return list(zip(starts.tolist(), ends.tolist(), strict=True))
 
 
-def _check_episode(t: Transitions, s: int, e: int) -> None:
+def _check_episode(t: Transitions, s: int, e: int, mid_episode_terminals: bool = False) -> None:
     ep = int(t.episode_ids[s])
     if not np.array_equal(t.next_observations[s:e - 1], t.observations[s + 1:e]):
         differs = np.any(t.next_observations[s:e - 1] != t.observations[s + 1:e], axis=1)
@@ -146,8 +146,9 @@ def _check_episode(t: Transitions, s: int, e: int) -> None:
     if not ends[-1]:
         raise ValueError(f"{t.source}: episode {ep} (rows {s}..{e - 1}) does not end with `terminals` "
                          f"or `timeouts`; close it before writing")
-    if ends[:-1].any():
-        bad = s + int(np.flatnonzero(ends[:-1])[0])
+    inner = t.timeouts[s:e - 1] if mid_episode_terminals else ends[:-1]
+    if inner.any():
+        bad = s + int(np.flatnonzero(inner)[0])
         raise ValueError(f"{t.source}: row {bad} ends episode {ep} (`terminals`/`timeouts`) but "
                          f"`episode_ids` continues it")
 
@@ -171,9 +172,11 @@ def write_minari(t: Transitions, dataset_id: str, root: str | os.PathLike, *,
                  env_spec: gym.envs.registration.EnvSpec | None = None,
                  metadata: dict[str, Any] | None = None, description: str = "",
                  ref_min_score: float | None = None, ref_max_score: float | None = None,
-                 overwrite: bool = False) -> Path:
+                 overwrite: bool = False, mid_episode_terminals: bool = False) -> Path:
     """Write `t` as the Minari dataset `dataset_id` under `root`; returns its directory.
 
+    mid_episode_terminals: terminals may mark rows inside an episode (D4RL's antmaze stream: the
+    goal rows are relabelled terminal and the ant walks on); timeouts still only end one.
     nq: how many leading columns of `sim_states` are qpos (required when `sim_states` is set).
     metadata: JSON-able facts about how the data was made, stored in `activerl.json`.
     """
@@ -191,7 +194,7 @@ def write_minari(t: Transitions, dataset_id: str, root: str | os.PathLike, *,
                          f"{t.sim_states.shape[1]} into qpos and qvel, got {nq}")
     buffers = []
     for k, (s, e) in enumerate(_episodes(t)):
-        _check_episode(t, s, e)
+        _check_episode(t, s, e, mid_episode_terminals)
         obs = np.concatenate([t.observations[s:e], t.next_observations[e - 1:e]])
         ids = np.full(e - s + 1, t.episode_ids[s], np.int64)
         infos: dict[str, np.ndarray] = {"episode_id": ids}

@@ -81,6 +81,12 @@ FAMILY_PRESETS = {
                      epochs=types.MappingProxyType({"": 8}),
                      learner_config=types.MappingProxyType({"expectile": 0.9, "temperature": 10.0,
                                                             "hidden_dims": (128, 128)})),
+        # The paper's antmaze: IQL with its antmaze settings (expectile 0.9, temperature 10, reward
+        # r - 1), epsilon 0.3 and beta 0 whatever the actor, the ensemble 512 wide (appendix).
+        FamilyPreset("antmaze", learner="iql", epsilon=0.3, noise_scale=0.0,
+                     epochs=types.MappingProxyType({"": 8}), model_hidden=512,
+                     learner_config=types.MappingProxyType({"expectile": 0.9, "temperature": 10.0,
+                                                            "reward_shift": -1.0})),
     )
 }
 

@@ -62,6 +62,8 @@ class Task(abc.ABC):
     # The leading observation columns a run's summary keeps exactly at each trajectory's start
     # (tasks with `positions`); None: the whole observation.
     start_features: int | None = None
+    # `full_dataset(workers=n)` generates in n processes (`activerl data make --workers`)
+    parallel_generation: bool = False
 
     @abc.abstractmethod
     def make_env(self, seed: int | None = None) -> ResettableEnv:

@@ -4,6 +4,8 @@ Names: `maze2d-{umaze,medium,large}` (full data) and `maze2d-{umaze,medium,large
 (pruned). The paper's three are maze2d-medium-easy, maze2d-large-easy and maze2d-large-hard.
 Locomotion: `{halfcheetah,hopper,walker2d}-{random,medium}` and their 30% subsamples `...-30`.
 Driving: `roundabout` (highway-env's roundabout as the paper's CARLA one).
+AntMaze: `antmaze-umaze`, `antmaze-umaze-diverse`, `antmaze-{medium,large}-{play,diverse}` (D4RL's
+six) and their 30% subsamples `...-30`.
 
 Gymnasium and Minari. Importing `activerl` (or `activerl.tasks`) registers every task's
 environment as `activerl/<task>-v0`, and its spec's `kwargs["minari_dataset_id"]` names the
@@ -123,6 +125,23 @@ def _roundabout_factory(num_samples: int | None, seed: int) -> Task:
 # The task's MDP; kept in step with activerl.tasks.roundabout.ENV_KWARGS (a test checks).
 register("roundabout", _roundabout_factory, "activerl.tasks.roundabout_env:RoundaboutDrivingEnv",
          {"traffic": True, "start_noise": True})
+
+def _antmaze_factory(dataset: str, subsample: bool):
+    def make(num_samples: int | None, seed: int) -> Task:
+        from activerl.tasks.antmaze import AntMazeTask
+
+        return AntMazeTask(dataset, subsample, num_samples=num_samples, seed=seed)
+
+    return make
+
+
+# (task name, maze): kept in step with activerl.tasks.antmaze.DATASETS (a test checks)
+for _dataset, _maze in (("antmaze-umaze", "umaze"), ("antmaze-umaze-diverse", "umaze"),
+                        ("antmaze-medium-play", "medium"), ("antmaze-medium-diverse", "medium"),
+                        ("antmaze-large-play", "large"), ("antmaze-large-diverse", "large")):
+    for _subsample in (False, True):
+        register(_dataset + ("-30" if _subsample else ""), _antmaze_factory(_dataset, _subsample),
+                 "activerl.tasks.antmaze_env:AntMazeEnv", {"maze": _maze})
 
 # The roundabout's raw environment, with highway-env's fixed south-entry start and every argument
 # free (traffic, duration, config, ...).

@@ -61,6 +61,7 @@ class RoundaboutTask(Task):
     # A run's summary keeps the ego's kinematics at each trajectory's start, not the 5 neighbours:
     # 42 floats a start from rho held 137 of a finetune run's 157 KB (X = 5000, 8 epochs).
     start_features = EGO_FEATURES
+    parallel_generation = True
 
     def __init__(self, num_samples: int | None = None, seed: int = 0, data_root: str | Path | None = None):
         self.num_samples = DATASET_SIZE if num_samples is None else int(num_samples)

@@ -1,0 +1,187 @@
+"""AntMaze tasks: D4RL's six antmaze datasets, generated locally (`antmaze_generator`), and the
+paper's 30%-subsampled variants.
+
+Names (D4RL's): `antmaze-umaze`, `antmaze-umaze-diverse`, `antmaze-{medium,large}-{play,diverse}`,
+and each with `-30` (a seeded 30% of its episodes, whole: the paper's tasks). The MDP is
+`AntMazeEnv(maze)`: D4RL's evaluation start and goal, reward 1 and terminal within 0.5 of the goal,
+horizon 700 (umaze) or 1000. rho-hat (`candidate_pool`) is the full dataset's states (the paper:
+"candidate start states drawn from the full dataset").
+
+Datasets (Minari, under `activerl.datasets.cache.minari_root()`):
+`activerl/antmaze-<maze>[-<variant>]-v0`, 1M transitions (D4RL's size) with seed 0, `-n<N>-s<S>`
+for another size or seed; the `-30` one is derived with `subsample_episodes(full, 0.3, seed=S)`.
+The walking ant that drives the data is the shipped `ant-walker` policy; its weights' SHA-256 is
+in the dataset's metadata, so data from a retrained walker is never mixed up with the old.
+`activerl data make antmaze-medium-play --workers 2` generates in 2 processes and resumes a
+stopped generation from its shards (`shard_dir`).
+
+Normalised score: D4RL's for antmaze, 100 x the success rate (returns are 0 or 1: the episode ends
+at the first reward).
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from activerl.datasets import minari_io
+from activerl.datasets.cache import minari_root
+from activerl.datasets.transforms import subsample_episodes
+from activerl.datasets.transitions import Transitions
+from activerl.tasks.antmaze_env import NQ, OBS_DIM, SIM_DIM, AntMazeEnv, antmaze
+from activerl.tasks.antmaze_generator import DATA_HORIZON, GENERATOR_VERSION, check_variant, generate_antmaze
+from activerl.tasks.base import ReferenceReturns, Task, seeded
+from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
+
+DATASET_SIZE = 1_000_000  # D4RL's antmaze datasets
+SUBSAMPLE_FRACTION = 0.3  # the paper keeps 30% of the trajectories
+WALKER = "ant-walker"
+# (maze, data variant) of D4RL's six datasets, by task name
+DATASETS = {
+    "antmaze-umaze": ("umaze", "umaze"),
+    "antmaze-umaze-diverse": ("umaze", "diverse"),
+    "antmaze-medium-play": ("medium", "play"),
+    "antmaze-medium-diverse": ("medium", "diverse"),
+    "antmaze-large-play": ("large", "play"),
+    "antmaze-large-diverse": ("large", "diverse"),
+}
+
+
+class AntMazeTask(Task):
+    family = "antmaze"
+    obs_dim = OBS_DIM
+    act_dim = 8
+    sim_dim = SIM_DIM
+    parallel_generation = True
+
+    def __init__(self, dataset: str, subsample: bool = False, num_samples: int | None = None, seed: int = 0,
+                 data_root: str | Path | None = None):
+        if dataset not in DATASETS:
+            raise ValueError(f"unknown antmaze dataset {dataset!r}; known: {', '.join(DATASETS)}")
+        self.maze, self.variant = DATASETS[dataset]
+        check_variant(self.maze, self.variant)
+        self.dataset = dataset
+        self.subsample = bool(subsample)
+        self.name = dataset + ("-30" if subsample else "")
+        self.horizon = antmaze(self.maze).horizon
+        self.num_samples = DATASET_SIZE if num_samples is None else int(num_samples)
+        if self.num_samples <= 0:
+            raise ValueError(f"Expect `num_samples` to be positive, actually: {num_samples}")
+        self.seed = int(seed)
+        self._data_root = None if data_root is None else Path(data_root)
+        self._full: Transitions | None = None
+        self._offline: Transitions | None = None
+        self._summary: dict | None = None
+
+    # --- environment ---
+    def make_env(self, seed: int | None = None) -> AntMazeEnv:
+        return seeded(AntMazeEnv(self.maze), seed)
+
+    # --- datasets ---
+    @property
+    def data_root(self) -> Path:
+        return minari_root() if self._data_root is None else self._data_root
+
+    def _suffix(self) -> str:
+        return size_seed_suffix(self.num_samples, DATASET_SIZE, self.seed)
+
+    @property
+    def full_dataset_id(self) -> str:
+        return f"activerl/{self.dataset}{self._suffix()}-v0"
+
+    @property
+    def dataset_id(self) -> str:
+        """The Minari id of the data this task starts from (the full one if not subsampled)."""
+        return f"activerl/{self.dataset}-30{self._suffix()}-v0" if self.subsample else self.full_dataset_id
+
+    @property
+    def shard_dir(self) -> Path:
+        """Where a generation keeps its finished shards until the dataset is stored."""
+        return self.data_root / ".work" / f"{self.dataset}-shards-{self.seed}-{self.num_samples}"
+
+    def _generator_metadata(self) -> dict:
+        from activerl.tasks.behavior_policy import read_shipped_info
+
+        return {"generator": "activerl.tasks.antmaze_generator.generate_antmaze",
+                "generator_version": GENERATOR_VERSION, "maze": self.maze, "variant": self.variant,
+                "horizon": DATA_HORIZON, "num_samples": self.num_samples, "seed": self.seed,
+                "behavior_policy": WALKER,
+                "behavior_policy_sha256": read_shipped_info(WALKER)["weights_sha256"]}
+
+    def _generate(self, progress: bool, workers: int) -> Transitions:
+        from activerl.progress import progress_for
+
+        with progress_for(self.name, progress) as p:
+            t, self._summary = generate_antmaze(self.maze, self.variant, self.num_samples, self.seed,
+                                                progress=p, workers=workers, work_dir=self.shard_dir)
+        return t
+
+    def _write(self, t: Transitions, dataset_id: str, metadata: dict) -> None:
+        env = self.make_env()
+        # The episodes' outcomes are a record, not a setting: kept beside the checked fields.
+        metadata = {**metadata, "episodes_run": self._summary} if self._summary else metadata
+        ref = self.reference_returns
+        minari_io.write_minari(
+            t, dataset_id, self.data_root, observation_space=env.observation_space,
+            action_space=env.action_space, nq=NQ, env_spec=env.env_spec(), metadata=metadata,
+            description=f"activerl {self.name}: D4RL-style antmaze-{self.maze} {self.variant} data, the "
+                        f"walking ant driven by breadth-first waypoints ({len(t)} transitions; rewards "
+                        f"and terminals relabelled to the evaluation goal)",
+            ref_min_score=ref.random, ref_max_score=ref.expert, overwrite=True, mid_episode_terminals=True)
+        shutil.rmtree(self.shard_dir, ignore_errors=True)  # stored: the shards are no longer needed
+
+    def _checked(self, t: Transitions, dataset_id: str) -> Transitions:
+        """`t` if its rows have AntMaze's layout, else a ValueError naming the dataset."""
+        obs, sims = np.shape(t.observations), None if t.sim_states is None else np.shape(t.sim_states)
+        if obs[1:] != (OBS_DIM,) or sims is None or sims[1:] != (SIM_DIM,):
+            raise ValueError(f"{dataset_id} under {self.data_root}: observations {obs[1:]} and simulator "
+                             f"states {None if sims is None else sims[1:]} per row, but antmaze-{self.maze} "
+                             f"observes ({OBS_DIM},) = [x, y, qpos[2:15], qvel] with ({SIM_DIM},) = [qpos, "
+                             f"qvel] states; regenerate it (`activerl data make {self.name} --force`)")
+        return t
+
+    def full_dataset(self, progress: bool = True, workers: int = 1) -> Transitions:
+        """The generated data (generated on first use by `workers` processes, and written)."""
+        if self._full is None:
+            t = load_or_generate(self.full_dataset_id, self.data_root, self._generator_metadata(), self.name,
+                                 lambda: self._generate(progress, workers), self._write)
+            self._full = self._checked(t, self.full_dataset_id)
+        return self._full
+
+    def offline_dataset(self, progress: bool = True) -> Transitions:
+        if not self.subsample:
+            return self.full_dataset(progress)
+        if self._offline is None:
+            meta = {**self._generator_metadata(), "subsample_fraction": SUBSAMPLE_FRACTION,
+                    "subsample_seed": self.seed, "derived_from": self.full_dataset_id}
+            t = load_or_generate(
+                self.dataset_id, self.data_root, meta, self.name,
+                lambda: subsample_episodes(self.full_dataset(progress), SUBSAMPLE_FRACTION, seed=self.seed),
+                self._write)
+            self._offline = self._checked(t, self.dataset_id)
+        return self._offline
+
+    def candidate_pool(self) -> Transitions:
+        return self.full_dataset()
+
+    def positions(self, observations: np.ndarray) -> np.ndarray:
+        """The torso's (x, y) in D4RL's frame."""
+        return np.asarray(observations)[..., :2]
+
+    # --- scores ---
+    @property
+    def reference_returns(self) -> ReferenceReturns:
+        return ReferenceReturns(random=0.0, expert=1.0, source="D4RL antmaze: 100 x the success rate")
+
+    @property
+    def d4rl_reference_returns(self) -> ReferenceReturns:
+        return self.reference_returns
+
+    def describe(self) -> str:
+        data = "30% of the episodes" if self.subsample else "full dataset"
+        cached = "cached" if minari_io.dataset_exists(self.dataset_id, self.data_root) else "not generated"
+        return (f"{self.name}: antmaze-{self.maze} ({self.variant} data), horizon {self.horizon}, "
+                f"{self.num_samples:,} generated transitions (seed {self.seed}), {data}; "
+                f"{self.dataset_id} {cached}")
