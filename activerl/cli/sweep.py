@@ -21,7 +21,7 @@ class SweepArgs:
     # local Ray on this machine for the sweep
     address: str | None = None
     workers: int | None = None  # concurrent trials (default: one per core of the machine or cluster)
-    no_pin: bool = False  # do not pin each local worker to its own core
+    no_pin: bool = False  # do not pin each worker to a free core of its node
     sequential: bool = False  # run in this process, one trial after the other, without Ray
     blocks: tuple[str, ...] | None = None  # only these [[trials]] blocks (NAME also picks NAME-*)
     tasks: tuple[str, ...] | None = None  # only these tasks

@@ -2,7 +2,9 @@
 Ray, started and stopped here), or spread over a Ray cluster joined with `address`.
 
 XLA uses a second core for almost nothing on 256-wide networks, so each worker is one process
-with single-threaded XLA and BLAS, pinned to its own core on a local run (benchmarks/RESULTS.md,
+with single-threaded XLA and BLAS, pinned to a core of its node that no other worker holds
+(`claim_core`: a lock file per core in the node's temp directory, so this holds on a cluster's
+nodes too, and two sweeps on one machine do not share a core; benchmarks/RESULTS.md,
 "Throughput"). Trials that share an offline phase (task, learner, model and seed: the `_offline/`
 cache) wait for one worker to train it; the cache entries are also locked across processes
 (`loop.prepare_offline`), so two sweeps at once train each entry once. Finished trials are
@@ -16,8 +18,10 @@ at start, and the sweep stops with a message naming the node and the path it can
 from __future__ import annotations
 
 import dataclasses
+import fcntl
 import os
 import socket
+import tempfile
 import time
 import traceback
 import uuid
@@ -68,12 +72,33 @@ def pin_process(core: int) -> None:
             pass
 
 
-class TrialWorker:
-    """A Ray actor: one process that runs trials one at a time (its jit caches kept between them)."""
+def claim_core(lock_dir: str | os.PathLike | None = None):
+    """(core, lock) for the first core this process may use whose lock file
+    (`<lock_dir>/activerl-core-<k>.lock`, default the node's temp directory) no other process holds,
+    the lock held until `lock` is closed or the process ends; None when every core is held."""
+    lock_dir = Path(tempfile.gettempdir() if lock_dir is None else lock_dir)
+    for core in sorted(os.sched_getaffinity(0)):
+        lock = open(lock_dir / f"activerl-core-{core}.lock", "a")  # noqa: SIM115 (held for the process)
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock.close()
+            continue
+        return core, lock
+    return None
 
-    def __init__(self, core: int | None):
-        if core is not None:
-            pin_process(core)
+
+class TrialWorker:
+    """A Ray actor: one process that runs trials one at a time (its jit caches kept between them).
+    With `pin` it claims a free core of its node and pins itself there (unpinned if none is free)."""
+
+    def __init__(self, pin: bool):
+        self.core = self._lock = None
+        if pin:
+            claimed = claim_core()
+            if claimed is not None:
+                self.core, self._lock = claimed
+                pin_process(self.core)
         self.host = socket.gethostname()
 
     def check_storage(self, tokens: dict[str, str]) -> str | None:
@@ -210,12 +235,10 @@ def run_ray_sweep(trials: list[Trial], runs_dir: str | Path, workers: int | None
             path.write_text("a sweep's storage check; removed when the sweep ends\n")
         n = workers or int(ray.cluster_resources().get("CPU", 1))
         n = max(1, min(n, len(pending)))
-        cores = sorted(os.sched_getaffinity(0)) if (pin and address is None) else None
         actor_cls = ray.remote(num_cpus=1)(TrialWorker)
 
         def new_actor(i: int):
-            return actor_cls.options(runtime_env={"env_vars": env}).remote(
-                cores[i % len(cores)] if cores else None)
+            return actor_cls.options(runtime_env={"env_vars": env}).remote(pin)
 
         actors = [new_actor(i) for i in range(n)]
         for problem in ray.get([a.check_storage.remote({k: str(v) for k, v in tokens.items()})

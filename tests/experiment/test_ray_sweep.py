@@ -154,3 +154,18 @@ def test_pin_process_pins_every_thread():
         thread.join()
         for tid in os.listdir("/proc/self/task"):
             os.sched_setaffinity(int(tid), before)
+
+
+def test_claim_core_gives_each_claimant_its_own_core_until_none_is_free(tmp_path):
+    from activerl.experiment.ray_sweep import claim_core
+
+    cores = sorted(os.sched_getaffinity(0))
+    held = [claim_core(tmp_path) for _ in cores]
+    assert sorted(c for c, _ in held) == cores  # one each, no core twice
+    assert claim_core(tmp_path) is None  # every core held: the next worker runs unpinned
+    core, lock = held[0]
+    lock.close()  # a worker that ends frees its core
+    again = claim_core(tmp_path)
+    assert again is not None and again[0] == core
+    for _, lock in [*held[1:], again]:
+        lock.close()
