@@ -1,14 +1,19 @@
-"""Reference returns for the maze2d and roundabout normalised scores, measured on activerl's own envs.
+"""Reference returns for the maze2d, roundabout and go1 normalised scores, measured on activerl's own envs.
 
 maze2d, D4RL's protocol: a uniform random policy and the noiseless waypoint expert (`MazeExpert`,
 goal = the task goal), each over many episodes with the evaluation reset, full horizon.
 roundabout: a uniform random policy (0) and the route expert to the west exit (100), from the
 task's evaluation reset (the south entry, as the data's starts, in traffic), to the episode's end.
+go1: on each terrain from the evaluation reset (a seeded cell centre), to a fall or 20 s: uniform
+random actions, standing still (a zero action) and the noiseless scripted trot at the command
+(0.5 m/s), each with its falls and distance; the score uses random (0) and the trot (100) on
+go1-easy (`Go1Task.reference_returns`).
 Writes `activerl/tasks/reference_returns.json` (read by `Task.reference_returns`); a family not
 measured in this run keeps its entry from the file.
 
     python benchmarks/reference_returns.py --episodes 100 --families maze2d
     python benchmarks/reference_returns.py --episodes 100 --families roundabout
+    python benchmarks/reference_returns.py --episodes 20 --families go1
 """
 
 from __future__ import annotations
@@ -27,6 +32,10 @@ import numpy as np  # noqa: E402
 import tyro  # noqa: E402
 
 from activerl.files import atomic_write_json  # noqa: E402
+from activerl.tasks.go1 import Go1Task  # noqa: E402
+from activerl.tasks.go1_env import ACTION_BOUND, COMMAND  # noqa: E402
+from activerl.tasks.go1_terrain import LAYOUTS as GO1_LAYOUTS  # noqa: E402
+from activerl.tasks.go1_trot import TrotPolicy  # noqa: E402
 from activerl.tasks.maze2d import HORIZONS, Maze2dEnv  # noqa: E402
 from activerl.tasks.maze_expert import MazeExpert  # noqa: E402
 from activerl.tasks.roundabout import RoundaboutTask  # noqa: E402
@@ -42,7 +51,7 @@ class Args:
     episodes: int = 100  # episodes per policy and maze
     seed: int = 0  # seeds the resets (episode k uses seed + k) and the random policy
     mazes: tuple[str, ...] = ("umaze", "medium", "large")  # which mazes to measure
-    families: tuple[str, ...] = ("maze2d", "roundabout")  # which task families to measure
+    families: tuple[str, ...] = ("maze2d", "roundabout")  # which task families to measure (also go1)
     goal_exit: str = "west"  # roundabout: the exit of the expert that scores 100
     out: Path = OUT  # where the JSON goes
 
@@ -108,13 +117,44 @@ def measure_roundabout(episodes: int, seed: int, goal_exit: str) -> dict:
     return out
 
 
+def measure_go1(episodes: int, seed: int) -> dict:
+    """Per go1 terrain: random, standing and trot returns from the evaluation reset (episode k:
+    seed + k), each with its falls and the base's mean distance travelled [m]."""
+    out = {}
+    for terrain in GO1_LAYOUTS:
+        env = Go1Task(terrain).make_env()
+        rng = np.random.default_rng(seed)
+        out[terrain] = {}
+        for name in ("random", "standing", "expert"):
+            returns, falls, distances = [], 0, []
+            for k in range(episodes):
+                env.reset(seed=seed + k)
+                start = env.sim_state()[:2]
+                trot = TrotPolicy(env, speed=float(COMMAND[0])) if name == "expert" else None
+                total = 0.0
+                while True:
+                    if name == "random":
+                        action = rng.uniform(-ACTION_BOUND, ACTION_BOUND, size=12).astype(np.float32)
+                    else:
+                        action = np.zeros(12, np.float32) if trot is None else trot.act()
+                    _, reward, terminated, truncated, _ = env.step(action)
+                    total += reward
+                    if terminated or truncated:
+                        break
+                returns.append(total)
+                falls += int(terminated)
+                distances.append(float(np.hypot(*(env.sim_state()[:2] - start))))
+            out[terrain][name] = {**_summary(returns), "falls": falls, "distance": float(np.mean(distances))}
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     args = tyro.cli(Args, args=argv)
     if args.episodes < 1:
         raise ValueError(f"Expect `episodes` to be positive, actually: {args.episodes}")
-    unknown = set(args.families) - {"maze2d", "roundabout"}
+    unknown = set(args.families) - {"maze2d", "roundabout", "go1"}
     if unknown:
-        raise ValueError(f"unknown families {sorted(unknown)}; known: maze2d, roundabout")
+        raise ValueError(f"unknown families {sorted(unknown)}; known: maze2d, roundabout, go1")
     command = ("python benchmarks/reference_returns.py " + " ".join(
         shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))).strip()
     result = json.loads(args.out.read_text()) if args.out.is_file() else {}
@@ -129,6 +169,19 @@ def main(argv: list[str] | None = None) -> int:
         for name, m in result["roundabout"].items():
             if name in ("random", "expert"):
                 print(f"roundabout {name} {m['mean']:.3f} +- {m['std']:.3f} {m['outcomes']}")
+        print(f"({args.episodes} episodes each, {time.time() - t0:.0f} s)")
+    if "go1" in args.families:
+        t0 = time.time()
+        result["go1"] = {"command": command, "protocol": (
+            "go1 evaluation reset: at rest in the home pose over a seeded cell's centre, facing +x; to a "
+            "fall (trunk contact) or 1,000 steps (20 s); random = uniform actions in [-4, 4]^12, standing = "
+            "a zero action (the home pose held), expert = the noiseless scripted trot (TrotPolicy) at the "
+            f"command {float(COMMAND[0])} m/s; the score: random = 0, expert on go1-easy = 100"),
+            "horizon": Go1Task("go1-easy").horizon, "terrains": measure_go1(args.episodes, args.seed)}
+        for terrain, m in result["go1"]["terrains"].items():
+            print(f"{terrain:10s} " + "   ".join(
+                f"{name} {v['mean']:6.2f} +- {v['std']:5.2f} (falls {v['falls']}, {v['distance']:5.2f} m)"
+                for name, v in m.items()))
         print(f"({args.episodes} episodes each, {time.time() - t0:.0f} s)")
     if "maze2d" in args.families:
         result.update(_measure_mazes(args, command))

@@ -44,6 +44,32 @@ class Tally(Protocol):
     def add(self, lengths: np.ndarray, outcomes: list[str]) -> None: ...
 
 
+class OutcomeTally:
+    """A `Tally` that takes the shards' episodes in order until they hold `num_samples` rows,
+    counting the kept episodes (the cut last one included) by outcome and advancing `progress`
+    (an `activerl.progress` reporter or None) by the rows kept."""
+
+    def __init__(self, num_samples: int, progress=None):
+        self.num_samples, self.progress = num_samples, progress
+        self.kept = self.episodes = self.shards = 0
+        self.outcomes: dict[str, int] = {}
+
+    @property
+    def full(self) -> bool:
+        return self.kept >= self.num_samples
+
+    def add(self, lengths: np.ndarray, outcomes: list[str]) -> None:
+        for length, ended in zip(lengths.tolist(), outcomes, strict=True):
+            if self.full:
+                break
+            self.episodes += 1
+            self.outcomes[ended] = self.outcomes.get(ended, 0) + 1
+            if self.progress is not None:
+                self.progress.advance(min(self.kept + length, self.num_samples) - self.kept)
+            self.kept += length
+        self.shards += 1
+
+
 def shard_path(work_dir: str | os.PathLike, index: int) -> Path:
     return Path(work_dir) / f"shard-{index:06d}.npz"
 

@@ -253,11 +253,12 @@ class Go1TerrainEnv(ResettableEnv):
         return np.concatenate([d.qpos, d.qvel, self._action, self._air_time, self._contacts,
                                d.qacc_warmstart])
 
-    def place(self, sim_states, cells, offsets=None) -> np.ndarray:
+    def place(self, sim_states, cells, offsets=None, source: Terrain | None = None) -> np.ndarray:
         """Copies of `sim_states` [N, SIM_DIM] moved over cells [N] (flat indices i * GRID + j), each
         base at its cell's centre plus `offsets` [N, 2] (default 0), keeping its heading, pose and
-        velocities and its height above the highest ground under it. `observations` of the result
-        gives their observations there, heights recomputed."""
+        velocities and its height above the highest ground under it (on `source`, the terrain the
+        states were recorded on: default this env's). `observations` of the result gives their
+        observations there, heights recomputed."""
         s = np.array(sim_states, dtype=np.float64, ndmin=2)
         if s.ndim != 2 or s.shape[1] != SIM_DIM:
             raise ValueError(f"go1 ({self.terrain_name}): `sim_states` must have shape [N, {SIM_DIM}], "
@@ -265,7 +266,7 @@ class Go1TerrainEnv(ResettableEnv):
         xy = self.terrain.cell_centres(np.broadcast_to(np.asarray(cells), (len(s),)))
         if offsets is not None:
             xy = xy + np.broadcast_to(np.asarray(offsets, dtype=np.float64), xy.shape)
-        clearance = s[:, 2] - self.terrain.highest_under(s[:, :2])
+        clearance = s[:, 2] - (self.terrain if source is None else source).highest_under(s[:, :2])
         s[:, :2] = xy
         s[:, 2] = self.terrain.highest_under(xy) + clearance
         return s

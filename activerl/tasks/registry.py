@@ -6,10 +6,12 @@ Locomotion: `{halfcheetah,hopper,walker2d}-{random,medium}` and their 30% subsam
 Driving: `roundabout` (highway-env's roundabout as the paper's CARLA one).
 AntMaze: `antmaze-umaze`, `antmaze-umaze-diverse`, `antmaze-{medium,large}-{play,diverse}` (D4RL's
 six) and their 30% subsamples `...-30`.
+Legged robot: `go1-{easy,medium,hard}` (the Unitree Go1 on three terrains), sharing one dataset.
 
 Gymnasium and Minari. Importing `activerl` (or `activerl.tasks`) registers every task's
 environment as `activerl/<task>-v0`, and its spec's `kwargs["minari_dataset_id"]` names the
-task's dataset (the Minari id its `dataset_id` gives at the default size and seed):
+task's dataset (the Minari id its `dataset_id` gives at the default size and seed; the go1 tasks'
+is their shared `activerl/go1-flat-v0`):
 
     import gymnasium as gym, minari
     import activerl  # registers the envs
@@ -59,17 +61,18 @@ def default_dataset_id(name: str) -> str:
 
 
 def register(name: str, factory: Callable[[int | None, int], Task], entry_point: str,
-             env_kwargs: dict) -> None:
+             env_kwargs: dict, dataset_id: str | None = None) -> None:
     """Add task `name` and register its env with Gymnasium as `gym_id(name)`.
 
     entry_point / env_kwargs: the env class (`module:Class`) and the arguments that build the env
-    `factory(...).make_env()` builds; the spec adds `minari_dataset_id`, which the class accepts.
+    `factory(...).make_env()` builds; the spec adds `minari_dataset_id`, which the class accepts:
+    `dataset_id`, for tasks that share a dataset, else `default_dataset_id(name)`.
     """
     if name in _TASKS:
         raise ValueError(f"task {name!r} is already registered")
     _TASKS[name] = factory
     gym.register(id=gym_id(name), entry_point=entry_point,
-                 kwargs={**env_kwargs, "minari_dataset_id": default_dataset_id(name)})
+                 kwargs={**env_kwargs, "minari_dataset_id": dataset_id or default_dataset_id(name)})
 
 
 def task_names() -> list[str]:
@@ -142,6 +145,21 @@ for _dataset, _maze in (("antmaze-umaze", "umaze"), ("antmaze-umaze-diverse", "u
     for _subsample in (False, True):
         register(_dataset + ("-30" if _subsample else ""), _antmaze_factory(_dataset, _subsample),
                  "activerl.tasks.antmaze_env:AntMazeEnv", {"maze": _maze})
+
+
+def _go1_factory(terrain: str):
+    def make(num_samples: int | None, seed: int) -> Task:
+        from activerl.tasks.go1 import Go1Task
+
+        return Go1Task(terrain, num_samples=num_samples, seed=seed)
+
+    return make
+
+
+# Kept in step with activerl.tasks.go1_terrain.LAYOUTS and go1.DATASET_NAME (a test checks).
+for _terrain in ("go1-easy", "go1-medium", "go1-hard"):
+    register(_terrain, _go1_factory(_terrain), "activerl.tasks.go1_env:Go1TerrainEnv", {"terrain": _terrain},
+             dataset_id=f"{GYM_NAMESPACE}/go1-flat-v0")
 
 # The roundabout's raw environment, with highway-env's fixed south-entry start and every argument
 # free (traffic, duration, config, ...).

@@ -20,7 +20,7 @@ UNBOUNDED_OBSERVATIONS = "A Box observation space m"
 
 def test_every_task_is_registered_with_its_dataset_id():
     names = task_names()
-    assert len(names) == 25
+    assert len(names) == 40
     for name in names:
         spec = gym.spec(gym_id(name))
         assert spec.id == f"activerl/{name}-v0"
