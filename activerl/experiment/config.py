@@ -70,7 +70,7 @@ def key_dict(value):
 class ExperimentConfig:
     task: str  # registry name, e.g. "maze2d-large-hard"
     method: str  # a preset of `activerl.experiment.methods`
-    learner: str  # "td3bc", "iql", "cql", "bc"
+    learner: str  # "td3bc", "iql", "cql", "bc", "bppo"
     seed: int  # seeds the learner, the models, the agent and the evaluation resets
     protocol: str  # the preset the numbers below came from ("cpu", "paper", or "custom")
     epochs: int  # E: collect-train-refit-evaluate rounds

@@ -6,7 +6,7 @@
     state, metrics = td3bc.train(state, buffer.arrays(), 1000, key)
 """
 
-from activerl.learners import bc, cql, iql, sac, td3bc  # noqa: F401  (registers)
+from activerl.learners import bc, bppo, cql, iql, sac, td3bc  # noqa: F401  (registers)
 from activerl.learners.protocol import LearnerDef, get_learner, learner_names, register
 
 __all__ = ["LearnerDef", "get_learner", "learner_names", "register"]

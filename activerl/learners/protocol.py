@@ -20,7 +20,9 @@ whose `config` is a static field, so `update(state, batch, key)` needs nothing e
     begin_finetune(state, total_steps) -> state               start the fine-tuning schedule
                                                               (TD3+BC: the BC weight decays
                                                               smoothly by 5x over total_steps
-                                                              updates; others: unchanged)
+                                                              updates; BPPO: policy improvement
+                                                              starts if BC still runs; others:
+                                                              unchanged)
     save(state, path) / load(path) -> state
 
 Every function that may be jitted takes the state first; seeds vectorise with `jax.vmap`

@@ -59,7 +59,7 @@ def make_train(update: Callable) -> Callable:
 
 # Integer counters of a learner state that every seed of a vmapped run shares (they start equal
 # and all seeds take the same number of updates).
-SHARED_COUNTERS = ("step", "finetune_start", "finetune_steps")
+SHARED_COUNTERS = ("step", "finetune_start", "finetune_steps", "ppo_start")
 
 
 def vmap_seeds(fn: Callable, in_axes=0) -> Callable:

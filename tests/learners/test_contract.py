@@ -6,8 +6,8 @@ from .contract import check_learner
 
 
 def test_registry_has_the_papers_learners():
-    assert set(learner_names()) >= {"bc", "cql", "iql", "sac", "td3bc"}
-    with pytest.raises(ValueError, match="unknown learner 'td3_bc'; known: bc, cql, iql"):
+    assert set(learner_names()) >= {"bc", "bppo", "cql", "iql", "sac", "td3bc"}
+    with pytest.raises(ValueError, match="unknown learner 'td3_bc'; known: bc, bppo, cql, iql"):
         get_learner("td3_bc")
 
 
