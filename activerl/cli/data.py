@@ -67,7 +67,7 @@ def _make(cmd: Make) -> int:
     task = get_task(cmd.task, num_samples=cmd.num_samples, seed=cmd.seed)
     if cmd.workers > 1 and not task.parallel_generation:
         raise ValueError(f"`--workers {cmd.workers}`: {task.name}'s generator ({task.family}) runs in one "
-                         f"process; the roundabout's and the antmaze's run in several")
+                         f"process; the roundabout's, the antmaze's and the Go1's run in several")
     if cmd.force:
         for dataset_id in {task.dataset_id, task.full_dataset_id}:
             shutil.rmtree(minari_io.dataset_path(dataset_id, task.data_root), ignore_errors=True)
@@ -88,17 +88,19 @@ def _show(cmd: Show) -> int:
     from activerl.tasks import get_task
 
     task = get_task(cmd.task, num_samples=cmd.num_samples, seed=cmd.seed)
-    if task.family != "maze2d":
-        raise ValueError(f"`data show` draws maze tasks only; {task.name} is {task.family}")
+    view = task.maze_view()
+    if view is None:
+        raise ValueError(f"`data show` draws maze tasks only (maze2d, antmaze); {task.name} is {task.family}")
     data = task.offline_dataset()
-    xy = data.observations[:, :2]
+    xy = task.positions(data.observations)
     if len(xy) > cmd.max_points:
         xy = xy[np.sort(np.random.default_rng(0).choice(len(xy), cmd.max_points, replace=False))]
-    fig, ax = plt.subplots(figsize=(0.6 * task.layout.shape[1] + 1, 0.6 * task.layout.shape[0] + 1))
-    draw_maze(ax, task.layout)
-    draw_positions(ax, xy, s=0.5, alpha=0.15)
-    draw_region(ax, task.layout, task.region)
-    draw_goal(ax, task.goal_xy)
+    layout = view.layout
+    fig, ax = plt.subplots(figsize=(0.6 * layout.shape[1] + 1, 0.6 * layout.shape[0] + 1))
+    draw_maze(ax, layout)
+    draw_positions(ax, view.layout_xy(xy), s=0.5, alpha=0.15)
+    draw_region(ax, layout, view.region)
+    draw_goal(ax, view.goal_xy)
     ax.set_title(f"{task.name}: {len(data):,} transitions", fontsize=9)
     ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.02), fontsize=7, frameon=False)
     out = Path(cmd.out) if cmd.out is not None else Path(f"{task.name}.png")

@@ -32,7 +32,7 @@ class FamilyPreset:
     # Y: learner updates after each epoch's collection, per learner (appendix: 25k TD3+BC, 50k IQL)
     learner_steps_per_epoch: types.MappingProxyType = dataclasses.field(
         default_factory=lambda: types.MappingProxyType({"td3bc": 25_000, "iql": 50_000, "cql": 25_000,
-                                                        "bc": 25_000}))
+                                                        "bc": 25_000, "bppo": 25_000}))
     # epsilon and beta for a stochastic actor (IQL): "no noise, the policy's own samples" (appendix)
     stochastic_epsilon: float = 0.3
     stochastic_noise_scale: float = 0.0
@@ -87,6 +87,11 @@ FAMILY_PRESETS = {
                      epochs=types.MappingProxyType({"": 8}), model_hidden=512,
                      learner_config=types.MappingProxyType({"expectile": 0.9, "temperature": 10.0,
                                                             "reward_shift": -1.0})),
+        # The paper's Go1: BC offline, BPPO in the active phase (section 4), which is one learner
+        # here: `bppo` clones the data until `begin_finetune`, then improves by clipped steps. Its
+        # actor is stochastic (epsilon 0.3, its own samples); epochs not given (8); ensemble 512.
+        FamilyPreset("go1", learner="bppo", epsilon=0.3, noise_scale=0.0,
+                     epochs=types.MappingProxyType({"": 8}), model_hidden=512),
     )
 }
 

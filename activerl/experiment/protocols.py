@@ -40,7 +40,7 @@ PROTOCOLS = {
         name="cpu", offline_steps=100_000, model_fit_steps=10_000, model_refit_steps=2000,
         refit_recent_fraction=0.5, eval_episodes=20,
         learner_steps_per_epoch=types.MappingProxyType({"td3bc": 5000, "iql": 10_000, "cql": 5000,
-                                                        "bc": 5000}),
+                                                        "bc": 5000, "bppo": 5000}),
     ),
     "online": Protocol(
         name="online", offline_steps=0, model_fit_steps=0,

@@ -239,11 +239,11 @@ def _evolution_figure(task_name: str, record, out: Path, show, offline_xy: dict)
         return []  # positions not kept
     cfg = record.config
     task = get_task(task_name, num_samples=cfg.get("num_samples"), seed=cfg.get("dataset_seed", 0))
-    if not hasattr(task, "layout"):
+    if task.maze_view() is None:
         return []  # not a maze (the roundabout's positions have their own figure)
     key = (task_name, cfg.get("num_samples"), cfg.get("dataset_seed", 0))
     if key not in offline_xy:
-        offline_xy[key] = task.offline_dataset(progress=False).observations[:, :2]
+        offline_xy[key] = task.positions(task.offline_dataset(progress=False).observations)
     grids = [run.load_uncertainty_grid(e) for e in range(0, n_epochs + 1)]
     name = f"evolution-{task_name}-{record.label.replace('+', '-')}.png"
     dataset_evolution_figure(task, offline_xy[key], epochs, grids, list(show), out / name,

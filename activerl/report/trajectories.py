@@ -22,6 +22,7 @@ from activerl.report.maze_plot import (  # noqa: E402
     draw_region,
     save_figure,
 )
+from activerl.tasks.base import MazeView  # noqa: E402
 
 
 def subsample(xy: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
@@ -30,12 +31,24 @@ def subsample(xy: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
     return xy[np.random.default_rng(seed).choice(len(xy), n, replace=False)]
 
 
-def _base(ax, task, offline_xy: np.ndarray | None, max_points: int) -> None:
-    draw_maze(ax, task.layout)
-    draw_region(ax, task.layout, task.region, label=None)
+def _base(ax, view: MazeView, offline_xy: np.ndarray | None, max_points: int) -> None:
+    """The maze, its pruned region, the goal and `offline_xy` (in the layout's frame already)."""
+    draw_maze(ax, view.layout)
+    draw_region(ax, view.layout, view.region, label=None)
     if offline_xy is not None:
         draw_positions(ax, subsample(offline_xy, max_points), c="0.7", s=0.5)
-    draw_goal(ax, task.goal_xy, label=None)
+    draw_goal(ax, view.goal_xy, label=None)
+
+
+def _in_layout(view: MazeView, epochs: list[Positions]) -> list[Positions]:
+    return [p._replace(xy=view.layout_xy(p.xy)) if len(p.xy) else p for p in epochs]
+
+
+def maze_view_of(task) -> MazeView:
+    view = task.maze_view()
+    if view is None:
+        raise ValueError(f"task {task.name!r} has no maze layout to draw trajectories on")
+    return view
 
 
 def draw_collected(ax, epochs: list[Positions], cmap: str = "viridis", starts: bool = True) -> None:
@@ -59,21 +72,21 @@ def draw_collected(ax, epochs: list[Positions], cmap: str = "viridis", starts: b
 
 def collected_trajectories_figure(task, offline_xy: np.ndarray, panels: list[tuple[str, list[Positions]]],
                                   path, max_offline_points: int = 20_000) -> None:
-    """One panel per run: offline data (grey), collected data by epoch, starts (red)."""
-    if not hasattr(task, "layout"):
-        raise ValueError(f"task {task.name!r} has no maze layout to draw trajectories on")
+    """One panel per run: offline data (grey), collected data by epoch, starts (red); positions
+    as the task gives them (`Task.positions`), drawn in its maze view's frame."""
+    view = maze_view_of(task)
     fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 5), squeeze=False)
     for ax, (title, epochs) in zip(axes[0], panels, strict=True):
-        _base(ax, task, offline_xy, max_offline_points)
-        draw_collected(ax, epochs)
+        _base(ax, view, view.layout_xy(offline_xy), max_offline_points)
+        draw_collected(ax, _in_layout(view, epochs))
         n = sum(p.steps for p in epochs)
         ax.set_title(f"{title}\n{n} collected steps over {len(epochs)} epochs", fontsize=10)
     axes[0][0].legend(loc="lower left", fontsize=7)
     save_figure(fig, path)
 
 
-def _draw_grid(ax, task, grid: np.ndarray, resolution: int) -> None:
-    xmin, xmax, ymin, ymax = task.layout.extent
+def _draw_grid(ax, view: MazeView, grid: np.ndarray, resolution: int) -> None:
+    xmin, xmax, ymin, ymax = view.layout.extent
     finite = grid[np.isfinite(grid)]
     positive = finite[finite > 0]
     lo = float(np.percentile(positive, 1)) if len(positive) else 1e-6
@@ -89,25 +102,29 @@ def dataset_evolution_figure(task, offline_xy: np.ndarray, epochs: list[Position
     (offline + collected so far), the uncertainty map its agent used (the model after the
     previous epoch; grids[e - 1]), the trajectories collected that epoch, and everything
     collected up to and including it."""
+    view = maze_view_of(task)
+    wanted = show
     show = [e for e in show if 1 <= e <= len(epochs)]
     if not show:
-        raise ValueError(f"no epoch of {show} exists; the run has {len(epochs)} epochs")
+        raise ValueError(f"no epoch of {wanted} exists; the run has {len(epochs)} epochs")
+    epochs = _in_layout(view, epochs)
+    offline_xy = view.layout_xy(offline_xy)
     fig, axes = plt.subplots(len(show), 4, figsize=(16, 4 * len(show)), squeeze=False)
     for row, e in zip(axes, show, strict=True):
         before = [p.xy for p in epochs[: e - 1]]
         data = np.concatenate([offline_xy, *before]) if before else offline_xy
-        _base(row[0], task, data, max_points)
+        _base(row[0], view, data, max_points)
         row[0].set_title(f"epoch {e}: the agent's data", fontsize=10)
-        _base(row[1], task, None, max_points)
+        _base(row[1], view, None, max_points)
         grid = grids[e - 1] if e - 1 < len(grids) else None
         if grid is not None:
-            _draw_grid(row[1], task, *grid)
+            _draw_grid(row[1], view, *grid)
         row[1].set_title(f"epoch {e}: state uncertainty (log)" if grid is not None
                          else f"epoch {e}: no uncertainty grid kept", fontsize=10)
-        _base(row[2], task, None, max_points)
+        _base(row[2], view, None, max_points)
         draw_collected(row[2], [epochs[e - 1]], cmap="autumn")
         row[2].set_title(f"epoch {e}: collected ({epochs[e - 1].steps} steps)", fontsize=10)
-        _base(row[3], task, None, max_points)
+        _base(row[3], view, None, max_points)
         draw_collected(row[3], epochs[:e], starts=False)
         row[3].set_title(f"epochs 1-{e}: all collected", fontsize=10)
     fig.suptitle(title, fontsize=12)

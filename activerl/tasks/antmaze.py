@@ -30,9 +30,9 @@ from activerl.datasets import minari_io
 from activerl.datasets.cache import minari_root
 from activerl.datasets.transforms import subsample_episodes
 from activerl.datasets.transitions import Transitions
-from activerl.tasks.antmaze_env import NQ, OBS_DIM, SIM_DIM, AntMazeEnv, antmaze
+from activerl.tasks.antmaze_env import MAZE_SCALING, NQ, OBS_DIM, SIM_DIM, AntMazeEnv, antmaze
 from activerl.tasks.antmaze_generator import DATA_HORIZON, GENERATOR_VERSION, check_variant, generate_antmaze
-from activerl.tasks.base import ReferenceReturns, Task, seeded
+from activerl.tasks.base import MazeView, ReferenceReturns, Task, seeded
 from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
 
 DATASET_SIZE = 1_000_000  # D4RL's antmaze datasets
@@ -169,6 +169,15 @@ class AntMazeTask(Task):
     def positions(self, observations: np.ndarray) -> np.ndarray:
         """The torso's (x, y) in D4RL's frame."""
         return np.asarray(observations)[..., :2]
+
+    def maze_view(self) -> MazeView:
+        """The maze2d layout (a cell 1 x 1) the antmaze scales by 4, positions mapped into it."""
+        maze = antmaze(self.maze)
+
+        def to_layout(xy: np.ndarray) -> np.ndarray:
+            return maze.to_gymnasium_robotics(xy) / MAZE_SCALING
+
+        return MazeView(maze.layout, None, to_layout(maze.goal_xy), to_layout)
 
     # --- scores ---
     @property

@@ -44,7 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
-from activerl.datasets.episode_shards import assemble, open_work_dir, run_shards, write_shard
+from activerl.datasets.episode_shards import OutcomeTally, assemble, open_work_dir, run_shards, write_shard
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.ant_controller import AntWaypointController
 from activerl.tasks.antmaze_env import GOAL_RADIUS, NU, OBS_DIM, SIM_DIM, AntMaze, AntMazeEnv, antmaze
@@ -227,30 +227,6 @@ def generate_shard(index: int, maze: str, variant: str, seed: int, episodes_per_
     return write_shard(work_dir, index, arrays)
 
 
-class _Tally:
-    """Shards counted in order until they hold `num_samples` rows: outcomes of the kept episodes."""
-
-    def __init__(self, num_samples: int, progress):
-        self.num_samples, self.progress = num_samples, progress
-        self.kept = self.episodes = self.shards = 0
-        self.outcomes: dict[str, int] = {}
-
-    @property
-    def full(self) -> bool:
-        return self.kept >= self.num_samples
-
-    def add(self, lengths: np.ndarray, outcomes: list[str]) -> None:
-        for length, ended in zip(lengths.tolist(), outcomes, strict=True):
-            if self.full:
-                break
-            self.episodes += 1
-            self.outcomes[ended] = self.outcomes.get(ended, 0) + 1
-            if self.progress is not None:
-                self.progress.advance(min(self.kept + length, self.num_samples) - self.kept)
-            self.kept += length
-        self.shards += 1
-
-
 def generate_antmaze(maze: str, variant: str, num_samples: int, seed: int, progress=None, workers: int = 1,
                      work_dir: str | os.PathLike | None = None, episodes_per_shard: int | None = None,
                      policy: BehaviorPolicy | None = None, horizon: int = DATA_HORIZON
@@ -283,7 +259,7 @@ def generate_antmaze(maze: str, variant: str, num_samples: int, seed: int, progr
     if progress is not None:
         plural = "s" if workers > 1 else ""
         progress.phase(f"generating antmaze-{maze} {variant} data ({workers} worker{plural})", num_samples)
-    tally = _Tally(num_samples, progress)
+    tally = OutcomeTally(num_samples, progress)
     run_shard = functools.partial(generate_shard, maze=maze, variant=variant, seed=seed,
                                   episodes_per_shard=episodes_per_shard, work_dir=str(work_dir),
                                   policy=policy, horizon=horizon)

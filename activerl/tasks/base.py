@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import abc
 import dataclasses
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
 
 from activerl.datasets.transitions import Transitions
+from activerl.tasks.maze_layouts import MazeLayout, PruneRegion
 
 
 class ResettableEnv(gym.Env):
@@ -50,6 +52,21 @@ class ReferenceReturns:
     def normalize(self, returns) -> np.ndarray:
         r = np.asarray(returns, dtype=np.float64)
         return 100.0 * (r - self.random) / (self.expert - self.random)
+
+
+@dataclasses.dataclass(frozen=True)
+class MazeView:
+    """A task drawn on a maze2d layout (the maze figures): the layout, the pruned region, the goal,
+    and the map from the task's `positions` into the layout's frame (PointMaze (X, Y), a cell 1)."""
+
+    layout: MazeLayout
+    region: PruneRegion | None
+    goal_xy: np.ndarray  # in the layout's frame
+    to_layout: Callable[[np.ndarray], np.ndarray] | None = None  # None: positions are in it already
+
+    def layout_xy(self, xy) -> np.ndarray:
+        xy = np.asarray(xy, dtype=np.float64)
+        return xy if self.to_layout is None else self.to_layout(xy)
 
 
 class Task(abc.ABC):
@@ -94,6 +111,10 @@ class Task(abc.ABC):
         where collected data went; None for a task without them. A run's summary keeps each
         trajectory's first observation exactly and reads its position off the first two
         coordinates, so a task with positions leads its observations with them."""
+        return None
+
+    def maze_view(self) -> MazeView | None:
+        """How the maze figures draw this task; None for a task that is no maze."""
         return None
 
     def at_rest(self, sim_states: np.ndarray, observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -25,7 +25,7 @@ from activerl.datasets import minari_io
 from activerl.datasets.cache import minari_root
 from activerl.datasets.transforms import prune_region
 from activerl.datasets.transitions import Transitions
-from activerl.tasks.base import ReferenceReturns, ResettableEnv, Task, seeded
+from activerl.tasks.base import MazeView, ReferenceReturns, ResettableEnv, Task, seeded
 from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
 from activerl.tasks.maze_generator import GOAL_RADIUS, d4rl_reset_state, generate_maze2d
 from activerl.tasks.maze_layouts import LAYOUTS, PRUNE_REGIONS, MazeLayout, PruneRegion
@@ -222,6 +222,9 @@ class Maze2dTask(Task):
     def positions(self, observations: np.ndarray) -> np.ndarray:
         """The ball's (x, y): observations are [x, y, vx, vy]."""
         return np.asarray(observations)[..., :2]
+
+    def maze_view(self) -> MazeView:
+        return MazeView(self.layout, self.region, self.goal_xy)
 
     def at_rest(self, sim_states: np.ndarray, observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Zero the (vx, vy) of sim states [qpos, qvel] and observations [x, y, vx, vy]."""

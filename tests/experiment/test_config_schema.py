@@ -83,3 +83,10 @@ def test_the_roundabout_runs_iql_at_its_sparse_reward_settings_with_the_policys_
     lc = cfg.learner_config
     assert (lc.expectile, lc.temperature, lc.hidden_dims, lc.reward_shift) == (0.9, 10.0, (128, 128), 0.0)
     assert cfg.agent.exploration.noise_scale == 0.0  # a stochastic actor explores with its samples
+
+
+def test_the_go1_family_runs_bppo_with_its_samples_and_a_512_wide_ensemble():
+    cfg = make_config("go1-hard", "active")
+    assert cfg.learner == "bppo" and cfg.epochs == 8 and cfg.model_config.hidden == 512
+    assert (cfg.agent.exploration.epsilon, cfg.agent.exploration.noise_scale) == (0.3, 0.0)
+    assert cfg.learner_steps_per_epoch == 5000  # the cpu protocol's Y

@@ -159,8 +159,7 @@ def test_data_make_roundabout_writes_the_dataset(tmp_path, monkeypatch, capsys):
     assert asked == [(2, tmp_path / "minari" / ".work" / "roundabout-shards-1-120")]
     assert not asked[0][1].exists()  # removed once the dataset is stored
     assert main(["data", "make", "maze2d-medium", "--workers", "2"]) == 2
-    assert "only the roundabout's generator runs in several processes; maze2d-medium is maze2d" in (
-        capsys.readouterr().err)
+    assert "maze2d-medium's generator (maze2d) runs in one process" in capsys.readouterr().err
     assert main(["data", "make", "roundabout", "--workers", "0"]) == 2
     assert "Expect `--workers` to be at least 1, actually: 0" in capsys.readouterr().err
 
