@@ -471,7 +471,7 @@ def _run_experiment(cfg, runs_root, resume, progress, tensorboard) -> list[dict]
         from activerl.experiment.tensorboard import TensorBoardLog
 
         board = TensorBoardLog(r.dir.root / "tensorboard")
-    env = r.task.make_env()
+    env = r.task.make_collection_env()
     try:
         collector = Collector(r.task, env, agent)
         for epoch in range(start_epoch + 1, cfg.epochs + 1):

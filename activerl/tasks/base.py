@@ -86,6 +86,11 @@ class Task(abc.ABC):
     def make_env(self, seed: int | None = None) -> ResettableEnv:
         """The original MDP: `reset` draws from rho; `reset_to` starts anywhere."""
 
+    def make_collection_env(self, seed: int | None = None) -> ResettableEnv:
+        """Where the agent collects its new data: the evaluation MDP (`make_env`) unless the task
+        evaluates elsewhere than it lets the agent explore (go1-hard, explored on go1-medium)."""
+        return self.make_env(seed)
+
     @abc.abstractmethod
     def offline_dataset(self) -> Transitions:
         """The data the agent starts with (pruned / subsampled), generated if missing."""

@@ -16,8 +16,12 @@ infos/qvel the other 56 (qvel, then the last action, the feet's air times and co
 warm start: `go1_env.STATE_SLICES`). `activerl data make go1-easy --workers 2` generates in 2
 processes and resumes a stopped generation from its shards (`shard_dir`).
 
+Collection: `go1-hard`'s agent collects on `go1-medium` (`make_collection_env`, `COLLECTION_TERRAIN`)
+and is evaluated on `go1-hard`, as the paper's; `go1-easy` and `go1-medium` collect where they are
+evaluated.
+
 rho-hat (`candidate_states`): a dataset row's body state (its pose, joints, velocities and last
-action) placed over a cell of the task's terrain drawn uniformly, at an offset uniform over the
+action) placed over a cell of the collection terrain drawn uniformly, at an offset uniform over the
 cell, keeping its heading and its height above the highest ground under it (`Go1TerrainEnv.place`),
 with its observation recomputed there: the 187 heights are those of the terrain it is placed on,
 so the uncertainty can prefer the stairs and the obstacles (the data's own heights are all flat).
@@ -68,6 +72,9 @@ from activerl.tasks.go1_terrain import CELL, GRID, LAYOUTS
 from activerl.tasks.scores import REFERENCE_RETURNS_FILE, reference_file
 
 DATASET_SIZE = 500_000  # the paper's Go1 data
+# The terrain a task's agent collects on, where it is not the task's own: the paper evaluates on
+# go1-hard an agent that could explore only go1-medium.
+COLLECTION_TERRAIN = {"go1-hard": "go1-medium"}
 DATASET_NAME = "go1-flat"  # the shared dataset's id stem (activerl.tasks.registry registers it)
 REFERENCE_TERRAIN = DATA_TERRAIN  # the references are measured on flat ground
 
@@ -85,6 +92,7 @@ class Go1Task(Task):
         if terrain not in LAYOUTS:
             raise ValueError(f"unknown Go1 terrain {terrain!r}; known: {', '.join(LAYOUTS)}")
         self.name = self.terrain = terrain
+        self.collection_terrain = COLLECTION_TERRAIN.get(terrain, terrain)
         self.num_samples = DATASET_SIZE if num_samples is None else int(num_samples)
         if self.num_samples <= 0:
             raise ValueError(f"Expect `num_samples` to be positive, actually: {num_samples}")
@@ -98,11 +106,15 @@ class Go1Task(Task):
     def make_env(self, seed: int | None = None) -> Go1TerrainEnv:
         return seeded(Go1TerrainEnv(self.terrain), seed)
 
+    def make_collection_env(self, seed: int | None = None) -> Go1TerrainEnv:
+        """`go1-hard`'s agent collects on `go1-medium` (the paper); the others on their own terrain."""
+        return seeded(Go1TerrainEnv(self.collection_terrain), seed)
+
     @property
     def placer(self) -> Go1TerrainEnv:
-        """An env on the task's terrain, built once: it places and observes candidate states."""
+        """An env on the collection terrain, built once: it places and observes candidate states."""
         if self._placer is None:
-            self._placer = Go1TerrainEnv(self.terrain)
+            self._placer = Go1TerrainEnv(self.collection_terrain)
         return self._placer
 
     # --- datasets ---

@@ -53,6 +53,11 @@ def test_the_three_terrains_are_tasks_sharing_one_dataset():
         assert gym.spec(gym_id(name)).kwargs == {"terrain": name, "minari_dataset_id": "activerl/go1-flat-v0"}
         assert task.positions(np.zeros((3, OBS_DIM))) is None  # no world position in the observation
     assert get_task("go1-hard", num_samples=1000, seed=3).dataset_id == "activerl/go1-flat-n1000-s3-v0"
+    # go1-hard is evaluated on its terrain and explored on go1-medium's, as in the paper
+    hard = get_task("go1-hard")
+    assert hard.make_env().terrain_name == "go1-hard"
+    assert hard.make_collection_env().terrain_name == hard.placer.terrain_name == "go1-medium"
+    assert get_task("go1-medium").make_collection_env().terrain_name == "go1-medium"
 
 
 def test_episodes_are_seeded_and_end_in_a_fall_or_a_timeout():
