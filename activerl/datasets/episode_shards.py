@@ -29,6 +29,10 @@ SHARD_SETTINGS = "shards.json"  # in the work dir: the settings its shards were 
 WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 _log = logging.getLogger(__name__)
 
+# The rows every episode generator stores (simulator states at each row's observation).
+ROW_FIELDS = ("observations", "next_observations", "actions", "rewards", "sim_states", "terminals",
+              "timeouts")
+
 # run_shard(index) -> (index, lengths, outcomes), the shard written to shard_path(work_dir, index)
 RunShard = Callable[[int], tuple[int, np.ndarray, list[str]]]
 
@@ -68,6 +72,16 @@ class OutcomeTally:
                 self.progress.advance(min(self.kept + length, self.num_samples) - self.kept)
             self.kept += length
         self.shards += 1
+
+
+def empty_rows(n: int, obs_dim: int, act_dim: int, sim_dim: int) -> dict[str, np.ndarray]:
+    """`n` rows of each of `ROW_FIELDS` (observations and actions float32, simulator states
+    float64), the flags False."""
+    return {"observations": np.empty((n, obs_dim), np.float32),
+            "next_observations": np.empty((n, obs_dim), np.float32),
+            "actions": np.empty((n, act_dim), np.float32), "rewards": np.empty(n, np.float32),
+            "sim_states": np.empty((n, sim_dim), np.float64),
+            "terminals": np.zeros(n, bool), "timeouts": np.zeros(n, bool)}
 
 
 def shard_path(work_dir: str | os.PathLike, index: int) -> Path:

@@ -44,7 +44,15 @@ from pathlib import Path
 
 import numpy as np
 
-from activerl.datasets.episode_shards import OutcomeTally, assemble, open_work_dir, run_shards, write_shard
+from activerl.datasets.episode_shards import (
+    ROW_FIELDS,
+    OutcomeTally,
+    assemble,
+    empty_rows,
+    open_work_dir,
+    run_shards,
+    write_shard,
+)
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.ant_controller import AntWaypointController
 from activerl.tasks.antmaze_env import GOAL_RADIUS, NU, OBS_DIM, SIM_DIM, AntMaze, AntMazeEnv, antmaze
@@ -65,8 +73,6 @@ PLAY_PAIRS = {
     "large": (((1, 1), (7, 9)), ((1, 10), (7, 1)), ((7, 1), (1, 10)), ((3, 1), (5, 10)),
               ((5, 10), (7, 4)), ((7, 10), (1, 4)), ((1, 6), (7, 5)), ((7, 4), (3, 9))),
 }
-ROW_FIELDS = ("observations", "next_observations", "actions", "rewards", "sim_states", "terminals",
-              "timeouts")
 # up, down, left, right in (row, col)
 _MOVES = ((-1, 0), (1, 0), (0, -1), (0, 1))
 
@@ -161,12 +167,8 @@ def check_variant(maze: str, variant: str) -> None:
                          f"{', '.join(PLAY_PAIRS)}")
 
 
-def _empty_rows(n: int) -> dict[str, np.ndarray]:
-    return {"observations": np.empty((n, OBS_DIM), np.float32),
-            "next_observations": np.empty((n, OBS_DIM), np.float32),
-            "actions": np.empty((n, NU), np.float32), "rewards": np.zeros(n, np.float32),
-            "sim_states": np.empty((n, SIM_DIM), np.float64),
-            "terminals": np.zeros(n, bool), "timeouts": np.zeros(n, bool)}
+def _rows(n: int) -> dict[str, np.ndarray]:
+    return empty_rows(n, OBS_DIM, NU, SIM_DIM)
 
 
 def run_episodes(env: AntMazeEnv, controller: AntWaypointController, variant: str, seed: int,
@@ -175,7 +177,7 @@ def run_episodes(env: AntMazeEnv, controller: AntWaypointController, variant: st
     to `env.goal_xy`), with `lengths` and `outcomes` ("reached" if the ant came within GOAL_RADIUS
     of its commanded goal, else "flipped" or "missed") per episode."""
     maze = env.maze_spec
-    rows = _empty_rows(count * horizon)
+    rows = _rows(count * horizon)
     lengths, outcomes = [], []
     kept = 0
     for k in range(first, first + count):
@@ -264,7 +266,7 @@ def generate_antmaze(maze: str, variant: str, num_samples: int, seed: int, progr
                                   episodes_per_shard=episodes_per_shard, work_dir=str(work_dir),
                                   policy=policy, horizon=horizon)
     run_shards(tally, run_shard, work_dir, episodes_per_shard, ROW_FIELDS, workers)
-    out = assemble(work_dir, tally.shards, num_samples, episodes_per_shard, _empty_rows(num_samples),
+    out = assemble(work_dir, tally.shards, num_samples, episodes_per_shard, _rows(num_samples),
                    f"antmaze-{maze} {variant} data")
     t = Transitions(**out, source=f"<generated antmaze-{maze} {variant}, {num_samples} samples, seed {seed}>")
     n = max(tally.episodes, 1)

@@ -42,7 +42,15 @@ from pathlib import Path
 
 import numpy as np
 
-from activerl.datasets.episode_shards import OutcomeTally, assemble, open_work_dir, run_shards, write_shard
+from activerl.datasets.episode_shards import (
+    ROW_FIELDS,
+    OutcomeTally,
+    assemble,
+    empty_rows,
+    open_work_dir,
+    run_shards,
+    write_shard,
+)
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.go1_env import HORIZON, NU, OBS_DIM, SIM_DIM, Go1TerrainEnv
 from activerl.tasks.go1_trot import TrotPolicy
@@ -52,23 +60,17 @@ DATA_TERRAIN = "go1-easy"
 SPEED_RANGE = (0.3, 0.7)  # [m/s] the trot's commanded forward speed, per episode
 NOISE_RANGE = (0.1, 0.2)  # sigma of the Gaussian action noise, per episode
 SHARD_EPISODES = 20  # 20,000 rows, ~10-20 s on one core: what a kill can lose per worker
-ROW_FIELDS = ("observations", "next_observations", "actions", "rewards", "sim_states", "terminals",
-              "timeouts")
 
 
-def _empty_rows(n: int) -> dict[str, np.ndarray]:
-    return {"observations": np.empty((n, OBS_DIM), np.float32),
-            "next_observations": np.empty((n, OBS_DIM), np.float32),
-            "actions": np.empty((n, NU), np.float32), "rewards": np.empty(n, np.float32),
-            "sim_states": np.empty((n, SIM_DIM), np.float64),
-            "terminals": np.zeros(n, bool), "timeouts": np.zeros(n, bool)}
+def _rows(n: int) -> dict[str, np.ndarray]:
+    return empty_rows(n, OBS_DIM, NU, SIM_DIM)
 
 
 def run_episodes(env: Go1TerrainEnv, seed: int, first: int, count: int,
                  horizon: int = HORIZON) -> dict[str, np.ndarray]:
     """Episodes first .. first + count - 1 of the trot in `env` (module docstring): their rows
     (`ROW_FIELDS`), with `lengths` and `outcomes` ("fell" or "walked") per episode."""
-    rows = _empty_rows(count * horizon)
+    rows = _rows(count * horizon)
     obs, next_obs, actions, rewards, sims = (rows[f] for f in ROW_FIELDS[:5])
     lengths, outcomes = [], []
     kept = 0
@@ -135,7 +137,7 @@ def generate_go1(num_samples: int, seed: int, progress=None, workers: int = 1,
     run_shard = functools.partial(generate_shard, seed=seed, episodes_per_shard=episodes_per_shard,
                                   horizon=horizon, work_dir=str(work_dir))
     run_shards(tally, run_shard, work_dir, episodes_per_shard, ROW_FIELDS, workers)
-    out = assemble(work_dir, tally.shards, num_samples, episodes_per_shard, _empty_rows(num_samples),
+    out = assemble(work_dir, tally.shards, num_samples, episodes_per_shard, _rows(num_samples),
                    f"{DATA_TERRAIN} trot data")
     t = Transitions(**out, source=f"<generated {DATA_TERRAIN} trot, {num_samples} samples, seed {seed}>")
     falls = tally.outcomes.get("fell", 0)

@@ -35,8 +35,10 @@ from pathlib import Path
 import numpy as np
 
 from activerl.datasets.episode_shards import (
+    ROW_FIELDS,
     SHARD_SETTINGS,  # noqa: F401  (the work dir's settings file, named here for the tests)
     assemble,
+    empty_rows,
     open_work_dir,
     run_shards,
     shard_path,  # noqa: F401
@@ -56,8 +58,6 @@ DEFAULT_ENV_KWARGS = {"traffic": True, "start_noise": True}
 # At most ~3,000 transitions, ~20 s on one core: what a kill can lose per worker.
 SHARD_EPISODES = 50
 # A shard's arrays: rows of its episodes, plus one `lengths` and `outcomes` entry per episode.
-ROW_FIELDS = ("observations", "next_observations", "actions", "rewards", "sim_states", "terminals",
-              "timeouts")
 
 
 class ExpertDataError(ValueError):
@@ -82,13 +82,8 @@ def episode_seeds(seed: int, first: int, count: int) -> list[int]:
     return draws[first:]
 
 
-def _empty_rows(n: int) -> dict[str, np.ndarray]:
-    """`n` rows of each of `ROW_FIELDS`, the flags False."""
-    return {"observations": np.empty((n, OBS_DIM), np.float32),
-            "next_observations": np.empty((n, OBS_DIM), np.float32),
-            "actions": np.empty((n, 2), np.float32), "rewards": np.empty(n, np.float32),
-            "sim_states": np.empty((n, STATE_DIM), np.float64),
-            "terminals": np.zeros(n, bool), "timeouts": np.zeros(n, bool)}
+def _rows(n: int) -> dict[str, np.ndarray]:
+    return empty_rows(n, OBS_DIM, 2, STATE_DIM)
 
 
 def run_episodes(env: RoundaboutDrivingEnv, seeds: list[int], first: int,
@@ -98,7 +93,7 @@ def run_episodes(env: RoundaboutDrivingEnv, seeds: list[int], first: int,
     `outcomes` per episode."""
     horizon = env.horizon
     size = len(seeds) * horizon  # room for every episode to run its whole horizon
-    rows = _empty_rows(size)
+    rows = _rows(size)
     obs, next_obs, actions, rewards, sims = (rows[f] for f in ROW_FIELDS[:5])
     lengths, outcomes = [], []
     kept = 0
@@ -229,6 +224,6 @@ def generate_roundabout(num_samples: int, seed: int, exits: tuple[str, ...] = DA
 
 def _assemble(work_dir: Path, shards: int, num_samples: int, episodes_per_shard: int,
               seed: int) -> Transitions:
-    out = assemble(work_dir, shards, num_samples, episodes_per_shard, _empty_rows(num_samples),
+    out = assemble(work_dir, shards, num_samples, episodes_per_shard, _rows(num_samples),
                    "roundabout data")
     return Transitions(**out, source=f"<generated roundabout, {num_samples} samples, seed {seed}>")
