@@ -27,7 +27,6 @@ from pathlib import Path
 import numpy as np
 
 from activerl.datasets import minari_io
-from activerl.datasets.cache import minari_root
 from activerl.datasets.transforms import subsample_episodes
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.antmaze_env import MAZE_SCALING, NQ, OBS_DIM, SIM_DIM, AntMazeEnv, antmaze
@@ -80,10 +79,6 @@ class AntMazeTask(Task):
         return seeded(AntMazeEnv(self.maze), seed)
 
     # --- datasets ---
-    @property
-    def data_root(self) -> Path:
-        return minari_root() if self._data_root is None else self._data_root
-
     def _suffix(self) -> str:
         return size_seed_suffix(self.num_samples, DATASET_SIZE, self.seed)
 
@@ -162,9 +157,6 @@ class AntMazeTask(Task):
                 self._write)
             self._offline = self._checked(t, self.dataset_id)
         return self._offline
-
-    def candidate_pool(self) -> Transitions:
-        return self.full_dataset()
 
     def positions(self, observations: np.ndarray) -> np.ndarray:
         """The torso's (x, y) in D4RL's frame."""

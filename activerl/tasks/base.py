@@ -10,10 +10,12 @@ from __future__ import annotations
 import abc
 import dataclasses
 from collections.abc import Callable
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
+from activerl.datasets.cache import minari_root
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.maze_layouts import MazeLayout, PruneRegion
 
@@ -95,10 +97,21 @@ class Task(abc.ABC):
     def offline_dataset(self) -> Transitions:
         """The data the agent starts with (pruned / subsampled), generated if missing."""
 
-    @abc.abstractmethod
+    # where the task's datasets are stored (None: `activerl.datasets.cache.minari_root()`)
+    _data_root: Path | None = None
+
+    @property
+    def data_root(self) -> Path:
+        return minari_root() if self._data_root is None else self._data_root
+
+    def full_dataset(self) -> Transitions:
+        """The task's whole generated dataset (the offline data before pruning or subsampling)."""
+        raise NotImplementedError(f"task {self.name!r} has no full dataset")
+
     def candidate_pool(self) -> Transitions:
         """rho-hat's support: the valid initial states (by default the full, unpruned
         dataset's states). Only candidates are drawn from it; the agent never trains on it."""
+        return self.full_dataset()
 
     def candidate_states(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Draw n candidates from rho-hat: (sim_states [n, sim_dim], observations [n, obs])."""

@@ -47,7 +47,6 @@ from pathlib import Path
 import numpy as np
 
 from activerl.datasets import minari_io
-from activerl.datasets.cache import minari_root
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.base import ReferenceReturns, Task, seeded
 from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
@@ -118,10 +117,6 @@ class Go1Task(Task):
         return self._placer
 
     # --- datasets ---
-    @property
-    def data_root(self) -> Path:
-        return minari_root() if self._data_root is None else self._data_root
-
     @property
     def full_dataset_id(self) -> str:
         return f"activerl/{DATASET_NAME}{size_seed_suffix(self.num_samples, DATASET_SIZE, self.seed)}-v0"

@@ -28,7 +28,6 @@ from pathlib import Path
 import numpy as np
 
 from activerl.datasets import minari_io
-from activerl.datasets.cache import minari_root
 from activerl.datasets.transforms import subsample_episodes
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.base import ReferenceReturns, Task, seeded
@@ -73,10 +72,6 @@ class LocomotionTask(Task):
         return seeded(LocomotionEnv(self.env, self.horizon), seed)
 
     # --- datasets ---
-    @property
-    def data_root(self) -> Path:
-        return minari_root() if self._data_root is None else self._data_root
-
     def _suffix(self) -> str:
         return size_seed_suffix(self.num_samples, DATASET_SIZE, self.seed)
 
@@ -150,9 +145,6 @@ class LocomotionTask(Task):
                 lambda: subsample_episodes(self.full_dataset(progress), SUBSAMPLE_FRACTION, seed=self.seed),
                 self._write)
         return self._offline
-
-    def candidate_pool(self) -> Transitions:
-        return self.full_dataset()
 
     # --- scores ---
     @property

@@ -22,7 +22,6 @@ import gymnasium as gym
 import numpy as np
 
 from activerl.datasets import minari_io
-from activerl.datasets.cache import minari_root
 from activerl.datasets.transforms import prune_region
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.base import MazeView, ReferenceReturns, ResettableEnv, Task, seeded
@@ -157,10 +156,6 @@ class Maze2dTask(Task):
         return self.region.contains(self.layout, obs[..., :2])
 
     # --- datasets ---
-    @property
-    def data_root(self) -> Path:
-        return minari_root() if self._data_root is None else self._data_root
-
     def _suffix(self) -> str:
         return size_seed_suffix(self.num_samples, DATASET_SIZES[self.maze], self.seed)
 
@@ -215,9 +210,6 @@ class Maze2dTask(Task):
                                      region_name=f"{self.name} ({self.region.description})"),
                 self._write)
         return self._offline
-
-    def candidate_pool(self) -> Transitions:
-        return self.full_dataset()
 
     def positions(self, observations: np.ndarray) -> np.ndarray:
         """The ball's (x, y): observations are [x, y, vx, vy]."""

@@ -30,7 +30,6 @@ from pathlib import Path
 import numpy as np
 
 from activerl.datasets import minari_io
-from activerl.datasets.cache import minari_root
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.base import ReferenceReturns, Task, seeded
 from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
@@ -79,10 +78,6 @@ class RoundaboutTask(Task):
         return seeded(RoundaboutDrivingEnv(**ENV_KWARGS), seed)
 
     # --- datasets ---
-    @property
-    def data_root(self) -> Path:
-        return minari_root() if self._data_root is None else self._data_root
-
     @property
     def full_dataset_id(self) -> str:
         return f"activerl/roundabout{size_seed_suffix(self.num_samples, DATASET_SIZE, self.seed)}-v0"
