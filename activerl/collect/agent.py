@@ -40,6 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from activerl.collect.config import AgentConfig
+from activerl.collect.dataset_actions import DatasetActions
 from activerl.collect.goal_policy import GoalPolicy
 from activerl.collect.refit import AgentState, RefitPlan, refit
 from activerl.collect.start_clusters import StartClusters
@@ -78,12 +79,17 @@ def _scoring_functions(learner: LearnerDef, model: UncertaintyDef, num_actions: 
 class ActiveAgent:
     def __init__(self, config: AgentConfig, learner: LearnerDef, learner_state, model: UncertaintyDef,
                  model_state, buffer: ReplayBuffer, seed: int, action_low=-1.0, action_high=1.0,
-                 goal_policy: GoalPolicy | None = None, clusters: StartClusters | None = None):
+                 goal_policy: GoalPolicy | None = None, clusters: StartClusters | None = None,
+                 dataset_actions: DatasetActions | None = None):
         if config.start.rule == "reach" and (goal_policy is None or clusters is None):
             raise ValueError("start rule 'reach' needs a `goal_policy` and `clusters` (built in the "
                              f"offline phase); got goal_policy={goal_policy!r}, clusters={clusters!r}")
+        if config.exploration.rule == "dataset" and dataset_actions is None:
+            raise ValueError("exploration rule 'dataset' needs `dataset_actions` (the offline data's "
+                             "nearest-state lookup, `collect.dataset_actions.DatasetActions`)")
         self.config = config
         self.goal_policy, self.clusters = goal_policy, clusters
+        self.dataset_actions = dataset_actions
         self.learner, self.model = learner, model
         # Everything the agent acts on, in one value: `refit` returns the next one, and the
         # experiment loop reads (and checkpoints) this one rather than keeping copies of its own.
@@ -191,6 +197,9 @@ class ActiveAgent:
         if rule == "random":
             self.last_action_explored = True
             return self.rng.uniform(self.action_low, self.action_high).astype(np.float32)
+        if rule == "dataset":
+            self.last_action_explored = True
+            return np.clip(self.dataset_actions.action(np.asarray(obs)), self.action_low, self.action_high)
         if rule == "policy":
             action = self._noisy_policy_action(self.learner_state, obs, self._next_key())
         # Note: Algorithm 2 in the appendix writes `if epsilon <= Uniform(0, 1)`, which would

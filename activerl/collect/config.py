@@ -20,7 +20,7 @@ import types
 from activerl.checks import at_least, in_closed, in_open, non_negative, one_of
 
 START_RULES = ("active", "random", "rho", "reach")
-EXPLORATION_RULES = ("uncertainty", "policy", "random")
+EXPLORATION_RULES = ("uncertainty", "policy", "random", "dataset")
 TERMINATION_RULES = ("uncertainty", "horizon")
 # Where the N candidate initial states come from (extension): the full dataset's states (rho-hat,
 # the paper) or N draws of the environment's own reset (rho).
@@ -58,7 +58,8 @@ class ExplorationConfig:
     """pi: the epsilon-greedy uncertainty exploration policy."""
 
     # "uncertainty": epsilon-greedy uncertainty exploration (the paper); "policy": the offline policy
-    # with its algorithm's usual exploration noise; "random": uniform actions.
+    # with its algorithm's usual exploration noise; "random": uniform actions; "dataset": the
+    # offline action at the nearest offline state (`collect.dataset_actions`), on every step.
     rule: str = "uncertainty"
     # epsilon: probability of taking the most uncertain of the M candidate actions instead of pi(s).
     epsilon: float = 0.5

@@ -41,6 +41,7 @@ import numpy as np
 
 from activerl.collect.agent import ActiveAgent
 from activerl.collect.collector import Collector
+from activerl.collect.dataset_actions import DatasetActions
 from activerl.collect.goal_policy import GoalPolicy, GoalPolicyConfig, train_goal_policy
 from activerl.collect.refit import AgentState, RefitPlan, refit, train_in_chunks
 from activerl.collect.start_clusters import StartClusterConfig, StartClusters, cluster_states
@@ -373,12 +374,14 @@ def start_state(r: _Run, resume: bool, progress) -> tuple[AgentState, int, int]:
 
 
 def make_agent(r: _Run, state: AgentState, progress) -> ActiveAgent:
-    goal_policy = clusters = None
+    goal_policy = clusters = dataset_actions = None
     if r.cfg.agent.start.rule == "reach":
         goal_policy, clusters = reach_phase(r.cfg, r.task, r.offline, r.spec, r.runs_root, progress)
+    if r.cfg.agent.exploration.rule == "dataset":
+        dataset_actions = DatasetActions(r.offline, r.spec)
     return ActiveAgent(r.cfg.agent, r.learner, state.learner_state, r.model, state.model_state, state.buffer,
                        seed=r.cfg.seed, action_low=r.spec.action_low, action_high=r.spec.action_high,
-                       goal_policy=goal_policy, clusters=clusters)
+                       goal_policy=goal_policy, clusters=clusters, dataset_actions=dataset_actions)
 
 
 def run_epoch(r: _Run, agent: ActiveAgent, collector: Collector, epoch: int, env_steps: int,

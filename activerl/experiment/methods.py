@@ -6,9 +6,9 @@
 | finetune        | rho      | offline policy + noise| horizon          | representation |
 | rnd             | rho      | uncertainty (RND)     | horizon          | rnd            |
 | active (= A+U)  | active   | uncertainty           | uncertainty      | representation |
-| I+R / I+P / I+U | rho      | random / policy / unc.| uncertainty      | representation |
-| A+R / A+P / A+U | active   | random / policy / unc.| uncertainty      | representation |
-| D+R / D+P / D+U | random   | random / policy / unc.| uncertainty      | representation |
+| I+R / I+P / I+U / I+O | rho    | random / policy / unc. / data | uncertainty | representation |
+| A+R / A+P / A+U / A+O | active | random / policy / unc. / data | uncertainty | representation |
+| D+R / D+P / D+U / D+O | random | random / policy / unc. / data | uncertainty | representation |
 | active-<metric> | as active, with the ensemble's metric max / mean / min / var           |
 | restricted      | reach    | uncertainty           | uncertainty      | representation |
 | online-td3      | rho      | policy + noise        | horizon          | representation |
@@ -35,7 +35,11 @@ candidates drawn from rho-hat (states of the full dataset), where `A` takes the 
 and `I` resets from rho. D against A isolates the uncertainty choice; D against I, where the
 starts come from (dataset states, moving at the data's speed, against rho's resets at rest).
 
-Note: the paper does not say how the ablations terminate; here all nine keep the uncertainty
+`*+O` is the paper's "actions from the offline dataset" arm of its action-selection ablation
+(uniform `A+R`, dataset `A+O`, uncertainty `A+U`): on every step the offline action at the offline
+state nearest the agent's (`collect.dataset_actions`, which says why this reading).
+
+Note: the paper does not say how the ablations terminate; here all twelve keep the uncertainty
 threshold of the full method, so only the named component changes. Under `finetune` and
 `rnd` the model is only used to log how novel the collected states were.
 """
@@ -93,7 +97,7 @@ def _build() -> dict[str, Method]:
                                 learner_defaults=ONLINE_TD3),
     }
     for s_code, start in (("I", "rho"), ("A", "active"), ("D", "random")):
-        for p_code, exploration in (("R", "random"), ("P", "policy"), ("U", "uncertainty")):
+        for p_code, exploration in (("R", "random"), ("P", "policy"), ("U", "uncertainty"), ("O", "dataset")):
             name = f"{s_code}+{p_code}"
             methods[name] = Method(name, True, start=start, exploration=exploration)
     for metric in METRICS:
