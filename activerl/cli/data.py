@@ -92,7 +92,7 @@ def _show(cmd: Show) -> int:
     if view is None:
         raise ValueError(f"`data show` draws maze tasks only (maze2d, antmaze); {task.name} is {task.family}")
     data = task.offline_dataset()
-    xy = task.positions(data.observations)
+    xy = task.trajectory_positions(data)
     if len(xy) > cmd.max_points:
         xy = xy[np.sort(np.random.default_rng(0).choice(len(xy), cmd.max_points, replace=False))]
     layout = view.layout

@@ -73,7 +73,7 @@ def main(argv: list[str]) -> int:
     title = f"{args.task}: normalised score ({scale} reference returns), seed {args.seed}"
     console.print(summary_table(title, rows))
     figures = out / "figures"
-    collected_trajectories_figure(task, task.positions(offline.observations), panels,
+    collected_trajectories_figure(task, task.trajectory_positions(offline), panels,
                                   figures / "collected-trajectories.png")
     written = [figures / "collected-trajectories.png"]
     written += _uncertainty_maps(task, configs[1], runs_root, figures)

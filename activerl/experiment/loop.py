@@ -433,9 +433,9 @@ def write_epoch(r: _Run, agent: ActiveAgent, line: dict, new: Transitions, recor
     """Phase 4: the epoch's record (collection summary, metrics line, TensorBoard) and checkpoint."""
     epoch = line["epoch"]
     r.dir.save_collected(epoch, new, [rec.to_dict() for rec in records])
-    xy = r.task.positions(new.observations)
+    xy = r.task.trajectory_positions(new)
     if xy is not None:
-        r.dir.save_positions(epoch, new, xy, r.task.start_features)
+        r.dir.save_positions(epoch, new, xy, lambda rows: r.task.start_record(new, rows))
     _save_uncertainty_grid(r.dir, epoch, r.task, r.model, agent.model_state)
     _save_candidate_uncertainty(r, agent, epoch)
     r.dir.append_metrics(line)

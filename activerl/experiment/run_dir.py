@@ -48,6 +48,7 @@ import json
 import math
 import shutil
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
 
@@ -209,13 +210,15 @@ class RunDir:
                            sim_states=z["sim_states"] if "sim_states" in z.files else None, source=str(path))
 
     def save_positions(self, epoch: int, transitions: Transitions, xy: np.ndarray,
-                       start_features: int | None = None) -> None:
+                       start_record: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
         """Where the epoch's trajectories started and went (`xy` [N, 2], the task's positions of
-        their observations), in the compact summary, with the first `start_features` columns of
-        each start's observation (None: all; `Task.start_features`)."""
+        their rows), in the compact summary, with what `start_record(rows)` keeps of each start
+        (`Task.start_record`; None: the whole observation)."""
         starts = np.zeros(len(transitions), bool)
         starts[transitions.episode_starts()] = True
-        self.record_positions(epoch, xy, starts, transitions.observations[starts, :start_features])
+        rows = np.flatnonzero(starts)
+        kept = transitions.observations[rows] if start_record is None else start_record(rows)
+        self.record_positions(epoch, xy, starts, kept)
 
     def save_uncertainty_grid(self, epoch: int, grid: np.ndarray, resolution: int) -> None:
         """The model's state-uncertainty grid after `epoch` (maze tasks), kept in the summary for

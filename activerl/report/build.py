@@ -243,7 +243,7 @@ def _evolution_figure(task_name: str, record, out: Path, show, offline_xy: dict)
         return []  # not a maze (the roundabout's positions have their own figure)
     key = (task_name, cfg.get("num_samples"), cfg.get("dataset_seed", 0))
     if key not in offline_xy:
-        offline_xy[key] = task.positions(task.offline_dataset(progress=False).observations)
+        offline_xy[key] = task.trajectory_positions(task.offline_dataset(progress=False))
     grids = [run.load_uncertainty_grid(e) for e in range(0, n_epochs + 1)]
     name = f"evolution-{task_name}-{record.label.replace('+', '-')}.png"
     dataset_evolution_figure(task, offline_xy[key], epochs, grids, list(show), out / name,
@@ -295,7 +295,7 @@ def _roundabout_figure(task_name: str, by_label: dict, out: Path) -> list[str]:
     uncertainty = None if coloured is None else RunDir(coloured.path).load_candidate_uncertainty(0)
     cfg = shown[0].config
     task = get_task(task_name, num_samples=cfg.get("num_samples"), seed=cfg.get("dataset_seed", 0))
-    offline_xy = task.positions(task.offline_dataset(progress=False).observations)
+    offline_xy = task.trajectory_positions(task.offline_dataset(progress=False))
     name = f"roundabout-{task_name}.png"
     whose = ("none recorded" if coloured is None
              else f"{coloured.label}'s {coloured.config.get('model')} model, seed {coloured.seed}")

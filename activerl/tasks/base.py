@@ -126,10 +126,21 @@ class Task(abc.ABC):
 
     def positions(self, observations: np.ndarray) -> np.ndarray | None:
         """The planar (x, y) positions of observations [N, obs_dim] -> [N, 2], for the figures of
-        where collected data went; None for a task without them. A run's summary keeps each
-        trajectory's first observation exactly and reads its position off the first two
-        coordinates, so a task with positions leads its observations with them."""
+        where collected data went; None for a task without them (or whose positions are in its
+        simulator states: `trajectory_positions`). A run's summary keeps each trajectory's start
+        (`start_record`) exactly, leading with its position."""
         return None
+
+    def trajectory_positions(self, t: Transitions) -> np.ndarray | None:
+        """(x, y) [N, 2] of every row of `t` for the figures; by default `positions` of its
+        observations (a task whose observation holds no position reads its simulator states)."""
+        return self.positions(t.observations)
+
+    def start_record(self, t: Transitions, rows: np.ndarray) -> np.ndarray:
+        """What a run's summary keeps exactly of each trajectory's first row (`rows`: their
+        indices), leading with the row's (x, y) of `trajectory_positions`: by default the
+        observation's first `start_features` columns (all where None)."""
+        return t.observations[rows, :self.start_features]
 
     def maze_view(self) -> MazeView | None:
         """How the maze figures draw this task; None for a task that is no maze."""

@@ -28,9 +28,8 @@ so the uncertainty can prefer the stairs and the obstacles (the data's own heigh
 `candidate_pool` is the dataset whose states are placed.
 
 Positions: the observation holds no world position (body-frame velocities, joints, heights relative
-to the base), and a run's summary reads a trajectory's (x, y) off its observations' first two
-columns (`Task.positions`), so `positions` is None and the summaries keep none for Go1 runs. Where
-a Go1 state is, is its simulator state's first two values (`sim_positions`).
+to the base), so `positions` is None and a run's summary reads where a trajectory went off its
+simulator states instead (`trajectory_positions`, `start_record`: the base's world (x, y)).
 
 Normalised score: 0 = uniform random actions (the robot falls within ~30 steps: return 0),
 100 = the noiseless trot at the command (0.5 m/s) on `go1-easy`, both from the evaluation reset,
@@ -216,6 +215,15 @@ class Go1Task(Task):
     def sim_positions(self, sim_states: np.ndarray) -> np.ndarray:
         """The base's world (x, y) of simulator states [..., SIM_DIM] -> [..., 2]."""
         return np.asarray(sim_states)[..., :2]
+
+    def trajectory_positions(self, t: Transitions) -> np.ndarray | None:
+        """The base's world (x, y) of each row, read off its simulator state."""
+        return None if t.sim_states is None else self.sim_positions(t.sim_states)
+
+    def start_record(self, t: Transitions, rows: np.ndarray) -> np.ndarray:
+        """A trajectory's start as the summary keeps it: the base's (x, y) (the observation's
+        235 values would cost 940 bytes a start and hold no position)."""
+        return self.sim_positions(t.sim_states[rows]).astype(np.float32)
 
     # --- scores ---
     @property

@@ -179,6 +179,10 @@ def test_placed_candidates_see_the_terrain_where_they_are_placed(tiny):
     assert (relief[kinds != "flat"] > 0.2).mean() > 0.5 and (kinds != "flat").sum() > 20
     again = tiny.candidate_states(np.random.default_rng(0), 200)
     np.testing.assert_array_equal(again[0], sims)
+    # Where a Go1 trajectory went is read off its simulator states (its observation has no x, y).
+    np.testing.assert_array_equal(tiny.trajectory_positions(t), t.sim_states[:, :2])
+    np.testing.assert_array_equal(tiny.start_record(t, np.array([0, 40])),
+                                  t.sim_states[[0, 40], :2].astype(np.float32))
     # At rest: velocities zeroed and observed again.
     rest, rest_obs = tiny.at_rest(sims[:3], obs[:3])
     assert not rest[:, STATE_SLICES["qvel"]].any() and not rest_obs[:, 0:6].any()
