@@ -107,3 +107,12 @@ def test_a_run_in_two_blocks_belongs_to_both_and_prefixes_pick_blocks():
     assert len(select(grid, blocks=["ablations"])) == 2
     with pytest.raises(ValueError, match="no block named 'tab'"):
         select(grid, blocks=["tab"])
+
+
+@pytest.mark.parametrize("name", ["maze2d", "locomotion", "roundabout", "antmaze", "go1", "sweep_throughput"])
+def test_every_committed_grid_builds_its_trials(name):
+    """A preset or protocol change that breaks a table's grid shows here, not mid-sweep."""
+    from pathlib import Path
+
+    grid = load_grid(Path(__file__).parents[2] / "benchmarks" / "grids" / f"{name}.toml")
+    assert grid.trials and len({t.label for t in grid.trials}) == len(grid.trials)
