@@ -18,6 +18,10 @@ Levers:
   a `cond`.
 - bf16 matmuls: only where the CPU has bf16 arithmetic (AVX512_BF16 or AMX); reported, not run,
   where it has not.
+- Batch size (64 and 1024 against 256): not a lever (it changes the algorithm) but a probe. A step
+  costs a + b * B: the fixed part a (dispatch of each op, the optimiser's elementwise work, the
+  actor's delayed branch) against the per-sample part b (the products). Two batch sizes give a and
+  b, and so the share of a batch-256 step that no faster matmul could remove.
 """
 
 from __future__ import annotations
@@ -47,6 +51,9 @@ VARIANTS = {
     "td3bc 2 seeds vmap_seeds (cond)": ("baseline", "td3bc", "vmap_seeds2"),
     "iql": ("baseline", "iql", "current"),
     "iql xnnpack": ("xnnpack", "iql", "current"),
+    "td3bc batch 64": ("baseline", "td3bc", "batch64"),
+    "td3bc batch 1024": ("baseline", "td3bc", "batch1024"),
+    "iql batch 1024": ("baseline", "iql", "batch1024"),
 }
 BIT_CHECK = {"td3bc", "td3bc xnnpack", "td3bc onednn", "td3bc no-thunks", "iql", "iql xnnpack"}
 
@@ -78,7 +85,8 @@ def child(variant: str, steps: int, core: int) -> dict:
     t = Transitions(**data, timeouts=np.zeros(N_DATA, bool), episode_ids=np.zeros(N_DATA, np.int64))
     spec, buffer = DataSpec.from_transitions(t), ReplayBuffer.from_transitions(t).arrays()
     defn = get_learner(name)
-    cfg = dataclasses.replace(defn.config_cls(), hidden_dims=(256, 256), batch_size=256)
+    batch = int(structure[len("batch"):]) if structure.startswith("batch") else 256
+    cfg = dataclasses.replace(defn.config_cls(), hidden_dims=(256, 256), batch_size=batch)
     seeds = 2 if structure.startswith("vmap") else 1
     if structure == "separate-critics":
         train, state = separate_critics_train(spec, cfg)
@@ -186,6 +194,14 @@ def main() -> None:
             same = "(no reference)" if ref.get("param_sum") is None else (
                 "identical" if res["param_sum"] == ref["param_sum"] else "differ")
         print(f"| {v} | {res['rate']:.1f} | {ratio} | {same} |")
+    for name in ("td3bc", "iql"):
+        if name in best and f"{name} batch 1024" in best:
+            # t(B) = a + b B from the two batch sizes: the fixed share of a batch-256 step
+            t256, t1024 = 1.0 / best[name]["rate"], 1.0 / best[f"{name} batch 1024"]["rate"]
+            b = (t1024 - t256) / (1024 - 256)
+            a = t256 - 256 * b
+            print(f"{name}: a step costs {1e3 * a:.2f} ms + {1e6 * b:.2f} us per sample; at batch 256 "
+                  f"the fixed part is {100 * a / t256:.0f}% of the step ({1e3 * t256:.2f} ms)")
 
 
 if __name__ == "__main__":
