@@ -117,9 +117,15 @@ def _export(cmd: Export) -> int:
         sampled = evaluate_policy(probe, cfg.env, cmd.eval_episodes, seeds, horizon=cfg.horizon,
                                   rng=np.random.default_rng(cfg.seed))
     flags = "" if cfg.target_return is None else f" --target-return {cfg.target_return:g}"
+    # A run stopped before its budget exports the best of the steps it took: the command says so.
+    max_steps = cfg.max_steps
+    latest = out / "checkpoint" / "latest.json"
+    if latest.is_file():
+        trained = int(read_json(out / "checkpoint" / read_json(latest)["dir"] / "driver.json")["step"])
+        max_steps = min(max_steps, trained)
     flags += "" if cfg.horizon == 1000 else f" --horizon {cfg.horizon}"
     command = (f"activerl behavior train {cfg.env} --seed {cfg.seed}{flags} "
-               f"--max-steps {cfg.max_steps} --eval-every {cfg.eval_every} --warmup-steps {cfg.warmup_steps}"
+               f"--max-steps {max_steps} --eval-every {cfg.eval_every} --warmup-steps {cfg.warmup_steps}"
                f" && activerl behavior export {cfg.env} --seed {cfg.seed} "
                + (f"--state {cmd.state}" if cmd.state is not None else f"--which {which}"))
     info = {"command": command, "training_config": cfg.to_dict(),
