@@ -29,6 +29,8 @@ def test_check_env_on_every_task(name):
         warnings.simplefilter("error")  # check_env reports problems as warnings
         # velocities are unbounded in the MDP (the clip acts before the step), so the Box is too
         warnings.filterwarnings("ignore", message=".*infinity.*")
+        if name.startswith("go1-"):  # legged_gym's action scale: offsets in +-4, targets 0.25 a
+            warnings.filterwarnings("ignore", message=".*symmetric and normalized space.*")
         check_env(env, skip_render_check=True)
 
 
