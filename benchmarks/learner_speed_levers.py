@@ -16,6 +16,9 @@ Levers:
 - Seeds under `jax.vmap`: the delayed actor update's `cond` turns into a select that computes
   the actor on every step; `training.vmap_seeds` keeps the step counter unbatched so it stays
   a `cond`.
+- TD3+BC's actor loss through the first critic alone (ours) against the whole ensemble with the
+  second member's output dropped (before issue 49's profile, `learner_step_profile.py`, showed
+  those products: 6% of an update spent on gradients that are zero).
 - bf16 matmuls: only where the CPU has bf16 arithmetic (AVX512_BF16 or AMX); reported, not run,
   where it has not.
 - Batch size (64 and 1024 against 256): not a lever (it changes the algorithm) but a probe. A step
@@ -51,11 +54,14 @@ VARIANTS = {
     "td3bc 2 seeds vmap_seeds (cond)": ("baseline", "td3bc", "vmap_seeds2"),
     "iql": ("baseline", "iql", "current"),
     "iql xnnpack": ("xnnpack", "iql", "current"),
+    "td3bc both critics in the actor loss": ("baseline", "td3bc", "actor-both-critics"),
     "td3bc batch 64": ("baseline", "td3bc", "batch64"),
     "td3bc batch 1024": ("baseline", "td3bc", "batch1024"),
     "iql batch 1024": ("baseline", "iql", "batch1024"),
 }
-BIT_CHECK = {"td3bc", "td3bc xnnpack", "td3bc onednn", "td3bc no-thunks", "iql", "iql xnnpack"}
+BIT_CHECK = {"td3bc", "td3bc both critics in the actor loss", "td3bc xnnpack", "td3bc onednn",
+             "td3bc no-thunks",
+             "iql", "iql xnnpack"}
 
 
 def has_bf16() -> bool:
@@ -90,6 +96,11 @@ def child(variant: str, steps: int, core: int) -> dict:
     seeds = 2 if structure.startswith("vmap") else 1
     if structure == "separate-critics":
         train, state = separate_critics_train(spec, cfg)
+    elif structure == "actor-both-critics":
+        from activerl.learners import td3bc
+
+        td3bc.actor_loss = actor_loss_both_critics  # read at trace time by td3bc.update
+        train, state = defn.train, defn.init(jax.random.PRNGKey(0), spec, cfg)
     elif seeds == 1:
         train, state = defn.train, defn.init(jax.random.PRNGKey(0), spec, cfg)
     else:
@@ -119,6 +130,23 @@ def child(variant: str, steps: int, core: int) -> dict:
         leaves = jax.tree_util.tree_leaves((short.actor, short.critic))
         bits = hashlib.sha256(b"".join(np.asarray(x).tobytes() for x in leaves)).hexdigest()[:16]
     return {"rate": rate, "param_sum": bits}
+
+
+def actor_loss_both_critics(params, state, batch):
+    """TD3+BC's actor loss as it was: Q from both critics, the second dropped. Only for timing."""
+    import jax
+    import jax.numpy as jnp
+
+    from activerl.learners import td3bc
+
+    cfg = state.config
+    pi = td3bc._actor(cfg, state.spec).apply(params, batch.observations).mean
+    q = td3bc._critic(cfg).apply(state.critic, batch.observations, pi)[0]
+    alpha = td3bc.bc_alpha(cfg, td3bc.finetune_progress(state))
+    lmbda = jax.lax.stop_gradient(alpha / jnp.abs(q).mean())
+    bc_mse = ((pi - batch.actions) ** 2).mean()
+    loss = -lmbda * q.mean() + cfg.bc_weight * bc_mse
+    return loss, {"actor/loss": loss, "actor/bc_mse": bc_mse, "actor/lambda": lmbda, "actor/alpha": alpha}
 
 
 def separate_critics_train(spec, cfg):

@@ -120,6 +120,12 @@ class CriticEnsemble(nn.Module):
         return members(self.hidden_dims, self.layer_norm, self.init_scheme)(obs, actions)  # [E, ...]
 
 
+def first_member(ensemble_params):
+    """A `CriticEnsemble`'s parameters -> its first member's, as a standalone `Critic` takes them."""
+    (members,) = ensemble_params["params"].values()
+    return {"params": jax.tree.map(lambda x: x[0], members)}
+
+
 # --- Policy heads ---
 
 

@@ -44,10 +44,12 @@ from activerl.datasets.transitions import DataSpec
 from activerl.learners import checkpoint
 from activerl.learners.acting import make_acting
 from activerl.learners.networks import (
+    Critic,
     CriticEnsemble,
     DeterministicActor,
     PolicyOutput,
     check_network_init,
+    first_member,
     prepare_batch,
     soft_update,
     standardise,
@@ -126,6 +128,12 @@ def _critic(config: TD3BCConfig) -> CriticEnsemble:
                           init_scheme=config.network_init)
 
 
+def _first_critic(config: TD3BCConfig) -> Critic:
+    """The ensemble's first member alone: the actor loss needs only Q1, and evaluating both
+    members (then dropping one) cost 6% of an update in products whose gradients are zero."""
+    return Critic(config.hidden_dims, config.critic_layer_norm, config.network_init)
+
+
 @functools.partial(jax.jit, static_argnames=("spec", "config"))
 def init(key: jax.Array, spec: DataSpec, config: TD3BCConfig = TD3BCConfig()) -> TD3BCState:
     """A fresh state. Seeds: `jax.vmap(functools.partial(init, spec=spec, config=cfg))(keys)`."""
@@ -178,7 +186,7 @@ def critic_loss(params, state: TD3BCState, batch: Batch, key: jax.Array) -> tupl
 def actor_loss(params, state: TD3BCState, batch: Batch) -> tuple[jax.Array, dict]:
     cfg = state.config
     pi = _actor(cfg, state.spec).apply(params, batch.observations).mean
-    q = _critic(cfg).apply(state.critic, batch.observations, pi)[0]  # first critic, [B]
+    q = _first_critic(cfg).apply(first_member(state.critic), batch.observations, pi)  # [B]
     alpha = bc_alpha(cfg, finetune_progress(state))
     lmbda = jax.lax.stop_gradient(alpha / jnp.abs(q).mean())
     bc_mse = ((pi - batch.actions) ** 2).mean()

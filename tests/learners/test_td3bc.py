@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from activerl.learners import td3bc
+from activerl.learners.networks import first_member
 from activerl.learners.td3bc import TD3BCConfig, bc_alpha, begin_finetune, finetune_progress
 
 from .contract import make_dataset, make_problem, tiny_config
@@ -79,10 +80,34 @@ def _actor_batch():
     return state, sample_batch(buffer, jax.random.PRNGKey(2), 32)
 
 
+def _q1(state, batch, pi):
+    return td3bc._first_critic(state.config).apply(first_member(state.critic), batch.observations, pi)
+
+
+def test_first_critic_alone_is_the_ensembles_first_member():
+    """The actor loss evaluates Q1 alone (issue 49: the second member's products were wasted);
+    it is the ensemble's first output, and its gradient the ensemble's through output 0."""
+    state, batch = _actor_batch()
+    pi = td3bc._actor(state.config, state.spec).apply(state.actor, batch.observations).mean
+    both = td3bc._critic(state.config).apply(state.critic, batch.observations, pi)
+    np.testing.assert_allclose(_q1(state, batch, pi), both[0], rtol=1e-6, atol=1e-6)
+    assert not np.allclose(both[0], both[1])  # the members differ: slicing the wrong one would show
+
+    actor = td3bc._actor(state.config, state.spec)
+
+    def via(q_fn):
+        return jax.grad(lambda p: q_fn(actor.apply(p, batch.observations).mean).mean())(state.actor)
+
+    g_alone = via(lambda a: _q1(state, batch, a))
+    g_both = via(lambda a: td3bc._critic(state.config).apply(state.critic, batch.observations, a)[0])
+    for a, b in zip(jax.tree_util.tree_leaves(g_alone), jax.tree_util.tree_leaves(g_both), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-7)
+
+
 def _td3bc_actor_loss_before_bc_weight(params, state, batch):
     """The actor loss as it was before `bc_weight` existed (pinned here for bit-identity)."""
     pi = td3bc._actor(state.config, state.spec).apply(params, batch.observations).mean
-    q = td3bc._critic(state.config).apply(state.critic, batch.observations, pi)[0]
+    q = _q1(state, batch, pi)
     lmbda = jax.lax.stop_gradient(td3bc.bc_alpha(state.config, td3bc.finetune_progress(state))
                                   / jnp.abs(q).mean())
     return -lmbda * q.mean() + ((pi - batch.actions) ** 2).mean()
@@ -90,7 +115,7 @@ def _td3bc_actor_loss_before_bc_weight(params, state, batch):
 
 def _pure_q_actor_loss(params, state, batch):
     pi = td3bc._actor(state.config, state.spec).apply(params, batch.observations).mean
-    q = td3bc._critic(state.config).apply(state.critic, batch.observations, pi)[0]
+    q = _q1(state, batch, pi)
     return -jax.lax.stop_gradient(td3bc.bc_alpha(state.config, 0.0) / jnp.abs(q).mean()) * q.mean()
 
 
