@@ -110,6 +110,7 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
                 md += [f"### {task}: score at every epoch", "", table, ""]
     md += _evolution_figures(grouped, out, evolution_epochs, evolution_variants)
     md += _roundabout_figures(grouped, out)
+    md += _terrain_figures(grouped, out)
     path = out / "report.md"
     atomic_write_text(path, "\n".join(md) + "\n")
     return path
@@ -255,6 +256,56 @@ def _evolution_figure(task_name: str, record, out: Path, show, offline_xy: dict)
 ROUNDABOUT_METHODS = ("finetune", "rnd", "active")
 
 
+def _method_panels(by_label: dict, methods: tuple[str, ...]) -> tuple[list, list]:
+    """One panel per method of `methods` (its preset, else its first variant; its lowest seed)
+    whose summary kept positions: ([(title, [Positions per epoch])], [the records drawn])."""
+    records = []
+    for method in methods:
+        labels = sorted((lb for lb, rs in by_label.items() if rs[0].method == method),
+                        key=lambda lb: (by_label[lb][0].variant != "", lb))
+        if labels:
+            records.append(by_label[labels[0]][0])
+    panels, shown = [], []
+    for record in records:
+        run = RunDir(record.path)
+        try:
+            epochs = [run.load_positions(e) for e in range(1, len(record.metrics))]
+        except FileNotFoundError:
+            continue  # made before this family's positions were kept
+        if epochs:
+            panels.append((f"{record.label} (seed {record.seed})", epochs))
+            shown.append(record)
+    return panels, shown
+
+
+def _terrain_figures(grouped, out: Path) -> list[str]:
+    """For Go1 tasks, the terrain figure (`report.terrain_plot`): the three terrains, and where
+    each of ROUNDABOUT_METHODS' collected trajectories went on the task's collection terrain."""
+    from activerl.report.terrain_plot import terrain_figure
+    from activerl.tasks import get_task
+
+    md = []
+    for task_name, by_label in sorted(grouped.items()):
+        if task_family(task_name) != "go1":
+            continue
+        panels, shown = _method_panels(by_label, ROUNDABOUT_METHODS)
+        if not panels:
+            continue
+        cfg = shown[0].config
+        task = get_task(task_name, num_samples=cfg.get("num_samples"), seed=cfg.get("dataset_seed", 0))
+        offline_xy = task.trajectory_positions(task.offline_dataset(progress=False))
+        name = f"terrain-{task_name}.png"
+        terrain_figure(task.collection_terrain, offline_xy, panels, out / name,
+                       title=f"{task_name}: the terrains, and where each method collected")
+        md += [f"### {task_name}: the terrains, and where each method collected", "",
+               f"Top: the three terrains from above (height; U up-stair pyramid, D pit, O obstacles, R "
+               f"uneven). Bottom: {task.collection_terrain}, where {task_name}'s active phase collects, "
+               f"with the offline data's positions (grey, recorded on flat ground) and each method's "
+               f"collected trajectories (its lowest seed), coloured by epoch, their starts in red.", "",
+               f"![terrain]({name})", ""]
+    return md
+
+
 def _roundabout_figures(grouped, out: Path) -> list[str]:
     """For roundabout tasks, the paper's roundabout figure (`report.roundabout_plot`)."""
     md = []
@@ -272,22 +323,7 @@ def _roundabout_figure(task_name: str, by_label: dict, out: Path) -> list[str]:
     from activerl.report.roundabout_plot import roundabout_figure
     from activerl.tasks import get_task
 
-    records = []
-    for method in ROUNDABOUT_METHODS:
-        labels = sorted((lb for lb, rs in by_label.items() if rs[0].method == method),
-                        key=lambda lb: (by_label[lb][0].variant != "", lb))
-        if labels:
-            records.append(by_label[labels[0]][0])
-    panels, shown = [], []
-    for record in records:
-        run = RunDir(record.path)
-        try:
-            epochs = [run.load_positions(e) for e in range(1, len(record.metrics))]
-        except FileNotFoundError:
-            continue  # made before the roundabout's positions were kept
-        if epochs:
-            panels.append((f"{record.label} (seed {record.seed})", epochs))
-            shown.append(record)
+    panels, shown = _method_panels(by_label, ROUNDABOUT_METHODS)
     if not panels:
         return []
     ranked = sorted(shown, key=lambda r: r.method != "active")
