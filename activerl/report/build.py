@@ -81,6 +81,7 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
                 collected = collection_table(have[task])
                 if collected:
                     md += [f"### {task}: what the collected data held", "", collected, ""]
+            md += _exploration_grids(have, key, ylabel, out)
         for family, tasks in sorted(_families(have).items()):
             if len(tasks) > 1:
                 md += _family_aggregates(family, {t: have[t] for t in tasks}, key, scale, ylabel, out,
@@ -114,6 +115,27 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
     path = out / "report.md"
     atomic_write_text(path, "\n".join(md) + "\n")
     return path
+
+
+def _exploration_grids(have: dict, key: str, ylabel: str, out: Path) -> list[str]:
+    """For the tasks whose active runs span an epsilon x beta grid, its table and one heat map."""
+    from activerl.report.exploration_grid import (
+        exploration_cells,
+        exploration_heatmap_figure,
+        exploration_table,
+        spans_a_grid,
+    )
+
+    cells = {task: exploration_cells(by_label, key) for task, by_label in sorted(have.items())}
+    cells = {task: c for task, c in cells.items() if spans_a_grid(c)}
+    if not cells:
+        return []
+    md = []
+    for task, c in cells.items():
+        md += [f"### {task}: active over epsilon x beta (final score, mean ± std (seeds))", "",
+               exploration_table(c), ""]
+    exploration_heatmap_figure(cells, out / "exploration-grid.png", ylabel)
+    return md + ["![epsilon x beta](exploration-grid.png)", ""]
 
 
 # The methods a performance profile draws (TD3+BC's, each with any variant), where run on every task.
