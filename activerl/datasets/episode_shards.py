@@ -1,21 +1,25 @@
 """Resumable, parallel generation of an episode dataset, cut into shards of whole episodes.
 
-A generator (the roundabout's, the antmaze's) runs episodes first .. first + E - 1 as shard i
-(first = i * E) in one call of its `run_shard(index)`, which returns the shard's rows (each of its
-`row_fields`, every episode's steps in order), `lengths` (steps per episode) and `outcomes` (one
-string per episode) and depends on the index alone. `run_shards` writes each shard to
+A generator (the roundabout's, the antmaze's, the Go1's) runs episodes first .. first + E - 1 as
+shard i (first = i * E) in one call of its `run_shard(index)`, which returns the shard's rows (each
+of its `row_fields`, every episode's steps in order), `lengths` (steps per episode) and `outcomes`
+(one string per episode) and depends on the index alone. `run_shards` writes each shard to
 `work_dir/shard-<i>.npz` atomically and reads it back instead of running it again, so a killed
 generation resumes where it stopped; with several workers shards run side by side in spawned
 processes and are still counted in order. `assemble` takes the shards' rows in order, cut at the
 dataset's size: the same arrays however many workers ran, however often it was stopped.
 `open_work_dir` removes shards made with other settings (seed, generator version, shard size).
+`generate_in_shards` is the whole of it for a generator: the work dir, the shards, the rows.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
+import math
 import os
+import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Protocol
@@ -51,7 +55,8 @@ class Tally(Protocol):
 class OutcomeTally:
     """A `Tally` that takes the shards' episodes in order until they hold `num_samples` rows,
     counting the kept episodes (the cut last one included) by outcome and advancing `progress`
-    (an `activerl.progress` reporter or None) by the rows kept."""
+    (an `activerl.progress` reporter or None) by the rows kept. A generator whose data must not
+    hold some episodes refuses them in a subclass (`check_episode`, `check_full`)."""
 
     def __init__(self, num_samples: int, progress=None):
         self.num_samples, self.progress = num_samples, progress
@@ -62,16 +67,47 @@ class OutcomeTally:
     def full(self) -> bool:
         return self.kept >= self.num_samples
 
+    def check_episode(self, episode: int, outcome: str) -> None:
+        """Called for each episode the data keeps, before it is counted: `episode` is its index in
+        the data (its `episode_ids`: the episodes are kept in order). Raise to refuse it."""
+
+    def check_full(self) -> None:
+        """Called once the tally is full, before the rows are assembled: raise if the episodes kept
+        make the data unusable."""
+
     def add(self, lengths: np.ndarray, outcomes: list[str]) -> None:
         for length, ended in zip(lengths.tolist(), outcomes, strict=True):
             if self.full:
                 break
+            self.check_episode(self.episodes, ended)
             self.episodes += 1
             self.outcomes[ended] = self.outcomes.get(ended, 0) + 1
             if self.progress is not None:
                 self.progress.advance(min(self.kept + length, self.num_samples) - self.kept)
             self.kept += length
         self.shards += 1
+
+
+def fitted_shard_episodes(num_samples: int, horizon: int, most: int) -> int:
+    """Episodes per shard: `most`, fewer for a dataset that fits in fewer episodes of a whole
+    `horizon` (so a small one runs few episodes it will not keep)."""
+    return max(1, min(most, math.ceil(num_samples / horizon)))
+
+
+def checked_episodes_per_shard(num_samples: int, workers: int, horizon: int, episodes_per_shard: int | None,
+                               most: int) -> int:
+    """Episodes per shard for `num_samples` rows in episodes of up to `horizon` steps run by `workers`
+    processes: `episodes_per_shard`, or where None `fitted_shard_episodes`'s; a ValueError naming
+    the argument out of range."""
+    if num_samples <= 0:
+        raise ValueError(f"Expect `num_samples` to be positive, actually: {num_samples}")
+    if workers < 1 or horizon < 1:
+        raise ValueError(f"Expect `workers` and `horizon` to be at least 1, actually: {workers}, {horizon}")
+    if episodes_per_shard is None:
+        episodes_per_shard = fitted_shard_episodes(num_samples, horizon, most)
+    if episodes_per_shard < 1:
+        raise ValueError(f"Expect `episodes_per_shard` to be at least 1, actually: {episodes_per_shard}")
+    return episodes_per_shard
 
 
 def empty_rows(n: int, obs_dim: int, act_dim: int, sim_dim: int) -> dict[str, np.ndarray]:
@@ -230,3 +266,27 @@ def assemble(work_dir: Path, shards: int, num_samples: int, episodes_per_shard: 
     if not (out["terminals"][-1] or out["timeouts"][-1]):
         out["timeouts"][-1] = True  # the cut last episode
     return out
+
+
+def generate_in_shards(tally: OutcomeTally, run_shard: Callable[..., tuple[int, np.ndarray, list[str]]],
+                       work_dir: str | os.PathLike | None, settings: dict, episodes_per_shard: int,
+                       rows: Callable[[int], dict[str, np.ndarray]], workers: int, phase: str, label: str,
+                       temp_prefix: str = "shards-") -> dict[str, np.ndarray]:
+    """A generator's `tally.num_samples` rows, made in shards: `work_dir` opened for `settings`
+    (`open_work_dir`; None: a temporary directory, removed afterwards), `phase` shown on
+    `tally.progress`, each shard read back or run as `run_shard(index, work_dir=...)` until `tally`
+    is full (`run_shards`), `tally.check_full()`, then the shards' rows in order (`assemble`, into
+    `rows(num_samples)`, `empty_rows`'s). label: the data, named in errors."""
+    if work_dir is None:
+        with tempfile.TemporaryDirectory(prefix=temp_prefix) as tmp:
+            return generate_in_shards(tally, run_shard, tmp, settings, episodes_per_shard, rows, workers,
+                                      phase, label, temp_prefix)
+    work_dir = Path(work_dir)
+    open_work_dir(work_dir, settings)
+    if tally.progress is not None:
+        tally.progress.phase(phase, tally.num_samples)
+    run_shards(tally, functools.partial(run_shard, work_dir=str(work_dir)), work_dir, episodes_per_shard,
+               ROW_FIELDS, workers)
+    tally.check_full()
+    return assemble(work_dir, tally.shards, tally.num_samples, episodes_per_shard, rows(tally.num_samples),
+                    label)

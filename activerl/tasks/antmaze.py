@@ -21,18 +21,23 @@ at the first reward).
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import numpy as np
 
 from activerl.datasets import minari_io
-from activerl.datasets.transforms import subsample_episodes
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.antmaze_env import MAZE_SCALING, NQ, OBS_DIM, SIM_DIM, AntMazeEnv, antmaze
 from activerl.tasks.antmaze_generator import DATA_HORIZON, GENERATOR_VERSION, check_variant, generate_antmaze
 from activerl.tasks.base import MazeView, ReferenceReturns, Task, seeded
-from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
+from activerl.tasks.dataset_store import (
+    check_row_layout,
+    checked_num_samples,
+    dataset_ids,
+    load_or_generate,
+    load_or_subsample,
+    write_generated,
+)
 
 DATASET_SIZE = 1_000_000  # D4RL's antmaze datasets
 SUBSAMPLE_FRACTION = 0.3  # the paper keeps 30% of the trajectories
@@ -65,10 +70,11 @@ class AntMazeTask(Task):
         self.subsample = bool(subsample)
         self.name = dataset + ("-30" if subsample else "")
         self.horizon = antmaze(self.maze).horizon
-        self.num_samples = DATASET_SIZE if num_samples is None else int(num_samples)
-        if self.num_samples <= 0:
-            raise ValueError(f"Expect `num_samples` to be positive, actually: {num_samples}")
+        self.num_samples = checked_num_samples(num_samples, DATASET_SIZE)
         self.seed = int(seed)
+        # the Minari ids of the full data and of the data this task starts from (the same if not subsampled)
+        self.full_dataset_id, self.dataset_id = dataset_ids(
+            dataset, self.num_samples, DATASET_SIZE, self.seed, "30" if self.subsample else None)
         self._data_root = None if data_root is None else Path(data_root)
         self._full: Transitions | None = None
         self._offline: Transitions | None = None
@@ -79,18 +85,6 @@ class AntMazeTask(Task):
         return seeded(AntMazeEnv(self.maze), seed)
 
     # --- datasets ---
-    def _suffix(self) -> str:
-        return size_seed_suffix(self.num_samples, DATASET_SIZE, self.seed)
-
-    @property
-    def full_dataset_id(self) -> str:
-        return f"activerl/{self.dataset}{self._suffix()}-v0"
-
-    @property
-    def dataset_id(self) -> str:
-        """The Minari id of the data this task starts from (the full one if not subsampled)."""
-        return f"activerl/{self.dataset}-30{self._suffix()}-v0" if self.subsample else self.full_dataset_id
-
     @property
     def shard_dir(self) -> Path:
         """Where a generation keeps its finished shards until the dataset is stored."""
@@ -114,28 +108,17 @@ class AntMazeTask(Task):
         return t
 
     def _write(self, t: Transitions, dataset_id: str, metadata: dict) -> None:
-        env = self.make_env()
-        # The episodes' outcomes are a record, not a setting: kept beside the checked fields.
-        metadata = {**metadata, "episodes_run": self._summary} if self._summary else metadata
-        ref = self.reference_returns
-        minari_io.write_minari(
-            t, dataset_id, self.data_root, observation_space=env.observation_space,
-            action_space=env.action_space, nq=NQ, env_spec=env.env_spec(), metadata=metadata,
-            description=f"activerl {self.name}: D4RL-style antmaze-{self.maze} {self.variant} data, the "
-                        f"walking ant driven by breadth-first waypoints ({len(t)} transitions; rewards "
-                        f"and terminals relabelled to the evaluation goal)",
-            ref_min_score=ref.random, ref_max_score=ref.expert, overwrite=True, mid_episode_terminals=True)
-        shutil.rmtree(self.shard_dir, ignore_errors=True)  # stored: the shards are no longer needed
+        write_generated(
+            t, dataset_id, self.data_root, self.make_env(), NQ, metadata,
+            f"activerl {self.name}: D4RL-style antmaze-{self.maze} {self.variant} data, the walking ant "
+            f"driven by breadth-first waypoints ({len(t)} transitions; rewards and terminals relabelled "
+            f"to the evaluation goal)",
+            self.reference_returns, self._summary, self.shard_dir, mid_episode_terminals=True)
 
     def _checked(self, t: Transitions, dataset_id: str) -> Transitions:
         """`t` if its rows have AntMaze's layout, else a ValueError naming the dataset."""
-        obs, sims = np.shape(t.observations), None if t.sim_states is None else np.shape(t.sim_states)
-        if obs[1:] != (OBS_DIM,) or sims is None or sims[1:] != (SIM_DIM,):
-            raise ValueError(f"{dataset_id} under {self.data_root}: observations {obs[1:]} and simulator "
-                             f"states {None if sims is None else sims[1:]} per row, but antmaze-{self.maze} "
-                             f"observes ({OBS_DIM},) = [x, y, qpos[2:15], qvel] with ({SIM_DIM},) = [qpos, "
-                             f"qvel] states; regenerate it (`activerl data make {self.name} --force`)")
-        return t
+        return check_row_layout(t, dataset_id, self.data_root, self.name, OBS_DIM, SIM_DIM,
+                                f"antmaze-{self.maze}", "[x, y, qpos[2:15], qvel]", "[qpos, qvel]")
 
     def full_dataset(self, progress: bool = True, workers: int = 1) -> Transitions:
         """The generated data (generated on first use by `workers` processes, and written)."""
@@ -149,12 +132,9 @@ class AntMazeTask(Task):
         if not self.subsample:
             return self.full_dataset(progress)
         if self._offline is None:
-            meta = {**self._generator_metadata(), "subsample_fraction": SUBSAMPLE_FRACTION,
-                    "subsample_seed": self.seed, "derived_from": self.full_dataset_id}
-            t = load_or_generate(
-                self.dataset_id, self.data_root, meta, self.name,
-                lambda: subsample_episodes(self.full_dataset(progress), SUBSAMPLE_FRACTION, seed=self.seed),
-                self._write)
+            t = load_or_subsample(
+                self.dataset_id, self.data_root, self._generator_metadata(), self.name, self.full_dataset_id,
+                lambda: self.full_dataset(progress), SUBSAMPLE_FRACTION, self.seed, self._write)
             self._offline = self._checked(t, self.dataset_id)
         return self._offline
 

@@ -37,20 +37,16 @@ dataset is the first `num_samples` rows, the last episode cut with a timeout.
 from __future__ import annotations
 
 import functools
-import math
 import os
-import tempfile
-from pathlib import Path
 
 import numpy as np
 
 from activerl.datasets.episode_shards import (
-    ROW_FIELDS,
+    ROW_FIELDS,  # noqa: F401  (the fields `run_episodes` returns, named here for the tests)
     OutcomeTally,
-    assemble,
+    checked_episodes_per_shard,
     empty_rows,
-    open_work_dir,
-    run_shards,
+    generate_in_shards,
     write_shard,
 )
 from activerl.datasets.transitions import Transitions
@@ -245,29 +241,18 @@ def generate_antmaze(maze: str, variant: str, num_samples: int, seed: int, progr
     """
     antmaze(maze)  # a clear error for an unknown maze
     check_variant(maze, variant)
-    if num_samples <= 0:
-        raise ValueError(f"Expect `num_samples` to be positive, actually: {num_samples}")
-    if workers < 1 or horizon < 1:
-        raise ValueError(f"Expect `workers` and `horizon` to be at least 1, actually: {workers}, {horizon}")
-    if episodes_per_shard is None:
-        episodes_per_shard = max(1, min(SHARD_EPISODES, math.ceil(num_samples / horizon)))
-    if work_dir is None:
-        with tempfile.TemporaryDirectory(prefix="antmaze-shards-") as tmp:
-            return generate_antmaze(maze, variant, num_samples, seed, progress, workers, tmp,
-                                    episodes_per_shard, policy, horizon)
-    work_dir = Path(work_dir)
-    open_work_dir(work_dir, {"generator_version": GENERATOR_VERSION, "maze": maze, "variant": variant,
-                             "seed": seed, "episodes_per_shard": episodes_per_shard, "horizon": horizon})
-    if progress is not None:
-        plural = "s" if workers > 1 else ""
-        progress.phase(f"generating antmaze-{maze} {variant} data ({workers} worker{plural})", num_samples)
+    episodes_per_shard = checked_episodes_per_shard(num_samples, workers, horizon, episodes_per_shard,
+                                                    SHARD_EPISODES)
     tally = OutcomeTally(num_samples, progress)
     run_shard = functools.partial(generate_shard, maze=maze, variant=variant, seed=seed,
-                                  episodes_per_shard=episodes_per_shard, work_dir=str(work_dir),
-                                  policy=policy, horizon=horizon)
-    run_shards(tally, run_shard, work_dir, episodes_per_shard, ROW_FIELDS, workers)
-    out = assemble(work_dir, tally.shards, num_samples, episodes_per_shard, _rows(num_samples),
-                   f"antmaze-{maze} {variant} data")
+                                  episodes_per_shard=episodes_per_shard, policy=policy, horizon=horizon)
+    # what the shards depend on (shards made otherwise are removed)
+    settings = {"generator_version": GENERATOR_VERSION, "maze": maze, "variant": variant, "seed": seed,
+                "episodes_per_shard": episodes_per_shard, "horizon": horizon}
+    out = generate_in_shards(
+        tally, run_shard, work_dir, settings, episodes_per_shard, _rows, workers,
+        f"generating antmaze-{maze} {variant} data ({workers} worker{'s' if workers > 1 else ''})",
+        f"antmaze-{maze} {variant} data", temp_prefix="antmaze-shards-")
     t = Transitions(**out, source=f"<generated antmaze-{maze} {variant}, {num_samples} samples, seed {seed}>")
     n = max(tally.episodes, 1)
     summary = {"episodes": tally.episodes, "outcomes": dict(sorted(tally.outcomes.items())),

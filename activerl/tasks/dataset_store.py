@@ -1,7 +1,7 @@
 """How a task keeps its generated datasets: Minari ids, load-or-generate, metadata checks.
 
 Every family stores its data the same way (maze2d's layout): a dataset id
-`activerl/<name>[-n<N>-s<S>]-v0` (the suffix only for a non-default size or seed), written once
+`activerl/<name>[-n<N>-s<S>]-v0` (`dataset_ids`; the suffix only for a non-default size or seed), written once
 by `minari_io.write_minari` with a `metadata` dict saying how it was made, and read back only if
 that metadata still matches what the task would generate now.
 
@@ -17,6 +17,12 @@ match the SHA-256 that `activerl.json` records for the Minari data. A flat cache
 read or does not match is only a cache: it is rebuilt from the Minari data, with a warning on
 the `activerl.tasks.dataset_store` logger, and never stops a run.
 
+A subsample of a full dataset (`load_or_subsample`, the paper's `-30` tasks) is stored as a
+dataset of its own, its metadata the full one's and how it was derived. A generated dataset is
+checked for the row layout its task expects (`check_row_layout`), and written with its
+generation's record (`write_generated`): the episodes' outcomes, kept beside the checked metadata
+fields, and the shards it was made from removed once it is stored.
+
 Two processes that need the same missing dataset (two sweeps on tasks of one maze) take turns on
 a lock file under `<root>/.locks`: the first generates and writes it, the second then reads it
 rather than generating it again.
@@ -26,16 +32,24 @@ from __future__ import annotations
 
 import logging
 import re
+import shutil
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from activerl.datasets import minari_io
 from activerl.datasets.cache import minari_root
 from activerl.datasets.minari_io import DataFileError
+from activerl.datasets.transforms import subsample_episodes
 from activerl.datasets.transitions import FIELDS, Transitions
 from activerl.files import atomic_write_with, file_lock
+
+if TYPE_CHECKING:
+    import gymnasium as gym
+
+    from activerl.tasks.base import ReferenceReturns
 
 FLAT_CACHE = "activerl-flat.npz"
 _log = logging.getLogger(__name__)
@@ -44,6 +58,24 @@ _log = logging.getLogger(__name__)
 def size_seed_suffix(num_samples: int, default_samples: int, seed: int) -> str:
     """"" for the default size and seed 0, else "-n<N>-s<S>" (part of the dataset id)."""
     return "" if num_samples == default_samples and seed == 0 else f"-n{num_samples}-s{seed}"
+
+
+def dataset_ids(stem: str, num_samples: int, default_samples: int, seed: int,
+                derived: str | None = None) -> tuple[str, str]:
+    """(the full dataset's id, the id of the data the task starts from): `activerl/<stem><suffix>-v0`,
+    and for data derived from it (`derived`: "30" for the 30% subsample, a pruned region's name)
+    `activerl/<stem>-<derived><suffix>-v0`, else the full id again (suffix: `size_seed_suffix`)."""
+    suffix = size_seed_suffix(num_samples, default_samples, seed)
+    full = f"activerl/{stem}{suffix}-v0"
+    return full, full if derived is None else f"activerl/{stem}-{derived}{suffix}-v0"
+
+
+def checked_num_samples(num_samples: int | None, default_samples: int) -> int:
+    """A task's dataset size: `num_samples` (`default_samples` if None), a ValueError if not positive."""
+    n = default_samples if num_samples is None else int(num_samples)
+    if n <= 0:
+        raise ValueError(f"Expect `num_samples` to be positive, actually: {num_samples}")
+    return n
 
 
 def make_command(task_name: str, dataset_id: str, root: Path) -> str:
@@ -91,6 +123,53 @@ def load_or_generate(dataset_id: str, root: Path, metadata: dict, task_name: str
         write(t, dataset_id, metadata)
         _write_flat(t, dataset_id, root)
         return t
+
+
+def load_or_subsample(dataset_id: str, root: Path, metadata: dict, task_name: str, full_dataset_id: str,
+                      full: Callable[[], Transitions], fraction: float, seed: int,
+                      write: Callable[[Transitions, str, dict], None]) -> Transitions:
+    """`load_or_generate` for a subsample of the full data (`full()`, stored as `full_dataset_id`
+    with `metadata`): a seeded `fraction` of its episodes, whole (`subsample_episodes`), stored
+    with the full data's metadata and how it was derived."""
+    meta = {**metadata, "subsample_fraction": fraction, "subsample_seed": seed,
+            "derived_from": full_dataset_id}
+    return load_or_generate(dataset_id, root, meta, task_name,
+                            lambda: subsample_episodes(full(), fraction, seed=seed), write)
+
+
+def check_row_layout(t: Transitions, dataset_id: str, root: Path, task_name: str, obs_dim: int, sim_dim: int,
+                     observer: str, obs_layout: str, sim_layout: str | None = None) -> Transitions:
+    """`t` if each row holds (obs_dim,) observations and (sim_dim,) simulator states, else a ValueError
+    naming the dataset, the shapes it holds, what `observer` (the task or its env) expects
+    (`obs_layout`, and `sim_layout` where given: what the values are) and the command that makes it
+    again."""
+    obs, sims = np.shape(t.observations), None if t.sim_states is None else np.shape(t.sim_states)
+    if obs[1:] != (obs_dim,) or sims is None or sims[1:] != (sim_dim,):
+        states = f"({sim_dim},)" + ("" if sim_layout is None else f" = {sim_layout}")
+        raise ValueError(f"{dataset_id} under {root}: observations {obs[1:]} and simulator states "
+                         f"{None if sims is None else sims[1:]} per row, but {observer} observes "
+                         f"({obs_dim},) = {obs_layout} with {states} states; regenerate it "
+                         f"(`activerl data make {task_name} --force`)")
+    return t
+
+
+def write_generated(t: Transitions, dataset_id: str, root: Path, env: gym.Env, nq: int, metadata: dict,
+                    description: str, reference: ReferenceReturns | None, episodes_run: dict | None = None,
+                    shard_dir: Path | None = None, mid_episode_terminals: bool = False) -> None:
+    """Write `t` as `dataset_id` (`minari_io.write_minari`, overwriting) with `env`'s spaces and spec,
+    `reference`'s returns as Minari's reference scores (None: not measured yet), and the generation's
+    `episodes_run` (its episodes' outcomes) beside `metadata`'s fields: a record, not a setting, so
+    never checked on load. Then removes `shard_dir`: the shards are not needed once it is stored."""
+    if episodes_run:
+        metadata = {**metadata, "episodes_run": episodes_run}
+    minari_io.write_minari(
+        t, dataset_id, root, observation_space=env.observation_space, action_space=env.action_space, nq=nq,
+        env_spec=env.env_spec(), metadata=metadata, description=description,
+        ref_min_score=None if reference is None else reference.random,
+        ref_max_score=None if reference is None else reference.expert, overwrite=True,
+        mid_episode_terminals=mid_episode_terminals)
+    if shard_dir is not None:
+        shutil.rmtree(shard_dir, ignore_errors=True)
 
 
 def _dataset_lock(dataset_id: str, root: Path):

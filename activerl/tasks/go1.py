@@ -40,7 +40,6 @@ records standing still (a zero action) on each terrain.
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +47,13 @@ import numpy as np
 from activerl.datasets import minari_io
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.base import ReferenceReturns, Task, seeded
-from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
+from activerl.tasks.dataset_store import (
+    check_row_layout,
+    checked_num_samples,
+    dataset_ids,
+    load_or_generate,
+    write_generated,
+)
 from activerl.tasks.go1_env import (
     HORIZON,
     NQ,
@@ -91,10 +96,11 @@ class Go1Task(Task):
             raise ValueError(f"unknown Go1 terrain {terrain!r}; known: {', '.join(LAYOUTS)}")
         self.name = self.terrain = terrain
         self.collection_terrain = COLLECTION_TERRAIN.get(terrain, terrain)
-        self.num_samples = DATASET_SIZE if num_samples is None else int(num_samples)
-        if self.num_samples <= 0:
-            raise ValueError(f"Expect `num_samples` to be positive, actually: {num_samples}")
+        self.num_samples = checked_num_samples(num_samples, DATASET_SIZE)
         self.seed = int(seed)
+        # the shared data's Minari id: the task starts from all of it
+        self.full_dataset_id, self.dataset_id = dataset_ids(DATASET_NAME, self.num_samples, DATASET_SIZE,
+                                                            self.seed)
         self._data_root = None if data_root is None else Path(data_root)
         self._full: Transitions | None = None
         self._summary: dict | None = None
@@ -117,14 +123,6 @@ class Go1Task(Task):
 
     # --- datasets ---
     @property
-    def full_dataset_id(self) -> str:
-        return f"activerl/{DATASET_NAME}{size_seed_suffix(self.num_samples, DATASET_SIZE, self.seed)}-v0"
-
-    @property
-    def dataset_id(self) -> str:
-        return self.full_dataset_id
-
-    @property
     def shard_dir(self) -> Path:
         """Where a generation keeps its finished shards until the dataset is stored (the same for
         the three tasks: they share the data)."""
@@ -145,30 +143,20 @@ class Go1Task(Task):
         return t
 
     def _write(self, t: Transitions, dataset_id: str, metadata: dict) -> None:
-        env = Go1TerrainEnv(DATA_TERRAIN)  # the data's env, whichever task made it
-        ref = self.reference_returns_or_none()
-        # The episodes' outcomes are a record, not a setting: kept beside the checked fields.
-        metadata = {**metadata, "episodes_run": self._summary} if self._summary else metadata
-        minari_io.write_minari(
-            t, dataset_id, self.data_root, observation_space=env.observation_space,
-            action_space=env.action_space, nq=NQ, env_spec=env.env_spec(), metadata=metadata,
-            description=f"activerl go1 tasks: the scripted trot on flat ground ({DATA_TERRAIN}) at "
-                        f"{SPEED_RANGE[0]}-{SPEED_RANGE[1]} m/s with action noise {NOISE_RANGE[0]}-"
-                        f"{NOISE_RANGE[1]} ({len(t)} transitions; infos/qpos + infos/qvel = the "
-                        f"{SIM_DIM}-value simulator state, activerl.tasks.go1_env.STATE_SLICES)",
-            ref_min_score=None if ref is None else ref.random,
-            ref_max_score=None if ref is None else ref.expert, overwrite=True)
-        shutil.rmtree(self.shard_dir, ignore_errors=True)  # stored: the shards are no longer needed
+        # the data's env, whichever task made it
+        write_generated(
+            t, dataset_id, self.data_root, Go1TerrainEnv(DATA_TERRAIN), NQ, metadata,
+            f"activerl go1 tasks: the scripted trot on flat ground ({DATA_TERRAIN}) at {SPEED_RANGE[0]}-"
+            f"{SPEED_RANGE[1]} m/s with action noise {NOISE_RANGE[0]}-{NOISE_RANGE[1]} ({len(t)} "
+            f"transitions; infos/qpos + infos/qvel = the {SIM_DIM}-value simulator state, "
+            f"activerl.tasks.go1_env.STATE_SLICES)",
+            self.reference_returns_or_none(), self._summary, self.shard_dir)
 
     def _checked(self, t: Transitions, dataset_id: str) -> Transitions:
         """`t` if its rows have the Go1 layout with finite simulator states, else a ValueError
         naming the dataset and what is wrong."""
-        obs, sims = np.shape(t.observations), None if t.sim_states is None else np.shape(t.sim_states)
-        if obs[1:] != (OBS_DIM,) or sims is None or sims[1:] != (SIM_DIM,):
-            raise ValueError(f"{dataset_id} under {self.data_root}: observations {obs[1:]} and simulator "
-                             f"states {None if sims is None else sims[1:]} per row, but {self.name} observes "
-                             f"({OBS_DIM},) = 48 proprioceptive values + 187 heights with ({SIM_DIM},) "
-                             f"states; regenerate it (`activerl data make {self.name} --force`)")
+        check_row_layout(t, dataset_id, self.data_root, self.name, OBS_DIM, SIM_DIM, self.name,
+                         "48 proprioceptive values + 187 heights")
         bad = np.flatnonzero(~np.isfinite(t.sim_states).all(axis=1))
         if bad.size:
             row = int(bad[0])

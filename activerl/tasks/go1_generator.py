@@ -35,20 +35,16 @@ timeout: the same arrays however many workers ran and however often it was stopp
 from __future__ import annotations
 
 import functools
-import math
 import os
-import tempfile
-from pathlib import Path
 
 import numpy as np
 
 from activerl.datasets.episode_shards import (
     ROW_FIELDS,
     OutcomeTally,
-    assemble,
+    checked_episodes_per_shard,
     empty_rows,
-    open_work_dir,
-    run_shards,
+    generate_in_shards,
     write_shard,
 )
 from activerl.datasets.transitions import Transitions
@@ -116,29 +112,18 @@ def generate_go1(num_samples: int, seed: int, progress=None, workers: int = 1,
     `workers`, `work_dir` or `episodes_per_shard`. More than one worker spawns processes, which
     import the caller's `__main__`: a script needs a `__main__` guard.
     """
-    if num_samples <= 0:
-        raise ValueError(f"Expect `num_samples` to be positive, actually: {num_samples}")
-    if workers < 1 or horizon < 1:
-        raise ValueError(f"Expect `workers` and `horizon` to be at least 1, actually: {workers}, {horizon}")
-    if episodes_per_shard is None:
-        episodes_per_shard = max(1, min(SHARD_EPISODES, math.ceil(num_samples / horizon)))
-    if episodes_per_shard < 1:
-        raise ValueError(f"Expect `episodes_per_shard` to be at least 1, actually: {episodes_per_shard}")
-    if work_dir is None:
-        with tempfile.TemporaryDirectory(prefix="go1-shards-") as tmp:
-            return generate_go1(num_samples, seed, progress, workers, tmp, episodes_per_shard, horizon)
-    work_dir = Path(work_dir)
-    open_work_dir(work_dir, {"generator_version": GENERATOR_VERSION, "terrain": DATA_TERRAIN, "seed": seed,
-                             "episodes_per_shard": episodes_per_shard, "horizon": horizon})
-    if progress is not None:
-        progress.phase(f"generating {DATA_TERRAIN} trot data ({workers} worker{'s' if workers > 1 else ''})",
-                       num_samples)
+    episodes_per_shard = checked_episodes_per_shard(num_samples, workers, horizon, episodes_per_shard,
+                                                    SHARD_EPISODES)
     tally = OutcomeTally(num_samples, progress)
     run_shard = functools.partial(generate_shard, seed=seed, episodes_per_shard=episodes_per_shard,
-                                  horizon=horizon, work_dir=str(work_dir))
-    run_shards(tally, run_shard, work_dir, episodes_per_shard, ROW_FIELDS, workers)
-    out = assemble(work_dir, tally.shards, num_samples, episodes_per_shard, _rows(num_samples),
-                   f"{DATA_TERRAIN} trot data")
+                                  horizon=horizon)
+    # what the shards depend on (shards made otherwise are removed)
+    settings = {"generator_version": GENERATOR_VERSION, "terrain": DATA_TERRAIN, "seed": seed,
+                "episodes_per_shard": episodes_per_shard, "horizon": horizon}
+    out = generate_in_shards(
+        tally, run_shard, work_dir, settings, episodes_per_shard, _rows, workers,
+        f"generating {DATA_TERRAIN} trot data ({workers} worker{'s' if workers > 1 else ''})",
+        f"{DATA_TERRAIN} trot data", temp_prefix="go1-shards-")
     t = Transitions(**out, source=f"<generated {DATA_TERRAIN} trot, {num_samples} samples, seed {seed}>")
     falls = tally.outcomes.get("fell", 0)
     summary = {"episodes": tally.episodes, "falls": falls, "fall_share": falls / max(tally.episodes, 1),

@@ -28,10 +28,9 @@ from pathlib import Path
 import numpy as np
 
 from activerl.datasets import minari_io
-from activerl.datasets.transforms import subsample_episodes
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.base import ReferenceReturns, Task, seeded
-from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
+from activerl.tasks.dataset_store import checked_num_samples, dataset_ids, load_or_generate, load_or_subsample
 from activerl.tasks.locomotion_env import ENVS, HORIZON, LocomotionEnv, locomotion_spec
 from activerl.tasks.locomotion_generator import GENERATOR_VERSION, generate_locomotion
 
@@ -59,10 +58,11 @@ class LocomotionTask(Task):
         self.name = f"{env}-{level}" + ("-30" if subsample else "")
         self.obs_dim, self.act_dim = self.env_spec.obs_dim, self.env_spec.act_dim
         self.sim_dim = self.env_spec.nq + self.env_spec.nv
-        self.num_samples = DATASET_SIZE if num_samples is None else int(num_samples)
-        if self.num_samples <= 0:
-            raise ValueError(f"Expect `num_samples` to be positive, actually: {num_samples}")
+        self.num_samples = checked_num_samples(num_samples, DATASET_SIZE)
         self.seed = int(seed)
+        # the Minari ids of the full data and of the data this task starts from (the same if not subsampled)
+        self.full_dataset_id, self.dataset_id = dataset_ids(
+            f"{env}-{level}", self.num_samples, DATASET_SIZE, self.seed, "30" if self.subsample else None)
         self._data_root = None if data_root is None else Path(data_root)
         self._full: Transitions | None = None
         self._offline: Transitions | None = None
@@ -72,20 +72,6 @@ class LocomotionTask(Task):
         return seeded(LocomotionEnv(self.env, self.horizon), seed)
 
     # --- datasets ---
-    def _suffix(self) -> str:
-        return size_seed_suffix(self.num_samples, DATASET_SIZE, self.seed)
-
-    @property
-    def full_dataset_id(self) -> str:
-        return f"activerl/{self.env}-{self.level}{self._suffix()}-v0"
-
-    @property
-    def dataset_id(self) -> str:
-        """The Minari id of the data this task starts from (the full one if not subsampled)."""
-        if not self.subsample:
-            return self.full_dataset_id
-        return f"activerl/{self.env}-{self.level}-30{self._suffix()}-v0"
-
     def _behavior_policy(self):
         from activerl.tasks.behavior_policy import load_shipped
 
@@ -138,12 +124,9 @@ class LocomotionTask(Task):
         if not self.subsample:
             return self.full_dataset(progress)
         if self._offline is None:
-            meta = {**self._generator_metadata(), "subsample_fraction": SUBSAMPLE_FRACTION,
-                    "subsample_seed": self.seed, "derived_from": self.full_dataset_id}
-            self._offline = load_or_generate(
-                self.dataset_id, self.data_root, meta, self.name,
-                lambda: subsample_episodes(self.full_dataset(progress), SUBSAMPLE_FRACTION, seed=self.seed),
-                self._write)
+            self._offline = load_or_subsample(
+                self.dataset_id, self.data_root, self._generator_metadata(), self.name, self.full_dataset_id,
+                lambda: self.full_dataset(progress), SUBSAMPLE_FRACTION, self.seed, self._write)
         return self._offline
 
     # --- scores ---

@@ -25,7 +25,7 @@ from activerl.datasets import minari_io
 from activerl.datasets.transforms import prune_region
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.base import MazeView, ReferenceReturns, ResettableEnv, Task, seeded
-from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
+from activerl.tasks.dataset_store import checked_num_samples, dataset_ids, load_or_generate
 from activerl.tasks.maze_generator import GOAL_RADIUS, d4rl_reset_state, generate_maze2d
 from activerl.tasks.maze_layouts import LAYOUTS, PRUNE_REGIONS, MazeLayout, PruneRegion
 from activerl.tasks.point_mass import SIM_DIM, PointMassSim, ball_in_wall, wall_distance
@@ -135,10 +135,12 @@ class Maze2dTask(Task):
         self.region: PruneRegion | None = None if region is None else PRUNE_REGIONS[maze][region]
         self.name = f"maze2d-{maze}" + ("" if region is None else f"-{region}")
         self.horizon = HORIZONS[maze]
-        self.num_samples = DATASET_SIZES[maze] if num_samples is None else int(num_samples)
-        if self.num_samples <= 0:
-            raise ValueError(f"Expect `num_samples` to be positive, actually: {num_samples}")
+        self.num_samples = checked_num_samples(num_samples, DATASET_SIZES[maze])
         self.seed = int(seed)
+        # the Minari ids of the full stream and of the data this task starts from (the same if unpruned)
+        self.full_dataset_id, self.dataset_id = dataset_ids(
+            f"maze2d-{maze}", self.num_samples, DATASET_SIZES[maze], self.seed,
+            None if self.region is None else self.region.name)
         self.goal_xy = self.layout.cell_to_xy(self.layout.goal_cell)
         self._data_root = None if data_root is None else Path(data_root)
         self._full: Transitions | None = None
@@ -156,20 +158,6 @@ class Maze2dTask(Task):
         return self.region.contains(self.layout, obs[..., :2])
 
     # --- datasets ---
-    def _suffix(self) -> str:
-        return size_seed_suffix(self.num_samples, DATASET_SIZES[self.maze], self.seed)
-
-    @property
-    def full_dataset_id(self) -> str:
-        return f"activerl/maze2d-{self.maze}{self._suffix()}-v0"
-
-    @property
-    def dataset_id(self) -> str:
-        """The Minari id of the data this task starts from (the full one if unpruned)."""
-        if self.region is None:
-            return self.full_dataset_id
-        return f"activerl/maze2d-{self.maze}-{self.region.name}{self._suffix()}-v0"
-
     def _generator_metadata(self) -> dict:
         # "generator" names the generator as stored datasets record it (checked on load), from
         # when it lived in activerl.datasets: a new name would reject every dataset already made.

@@ -24,7 +24,6 @@ measured by `benchmarks/reference_returns.py` into `reference_returns.json`.
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +31,7 @@ import numpy as np
 from activerl.datasets import minari_io
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.base import ReferenceReturns, Task, seeded
-from activerl.tasks.dataset_store import load_or_generate, size_seed_suffix
+from activerl.tasks.dataset_store import checked_num_samples, dataset_ids, load_or_generate, write_generated
 from activerl.tasks.roundabout_env import (
     EGO_FEATURES,
     EXITS,
@@ -63,10 +62,11 @@ class RoundaboutTask(Task):
     parallel_generation = True
 
     def __init__(self, num_samples: int | None = None, seed: int = 0, data_root: str | Path | None = None):
-        self.num_samples = DATASET_SIZE if num_samples is None else int(num_samples)
-        if self.num_samples <= 0:
-            raise ValueError(f"Expect `num_samples` to be positive, actually: {num_samples}")
+        self.num_samples = checked_num_samples(num_samples, DATASET_SIZE)
         self.seed = int(seed)
+        # the data's Minari id: the task starts from all of it
+        self.full_dataset_id, self.dataset_id = dataset_ids("roundabout", self.num_samples, DATASET_SIZE,
+                                                            self.seed)
         self.horizon = self.make_env().horizon
         self._data_root = None if data_root is None else Path(data_root)
         self._full: Transitions | None = None
@@ -78,14 +78,6 @@ class RoundaboutTask(Task):
         return seeded(RoundaboutDrivingEnv(**ENV_KWARGS), seed)
 
     # --- datasets ---
-    @property
-    def full_dataset_id(self) -> str:
-        return f"activerl/roundabout{size_seed_suffix(self.num_samples, DATASET_SIZE, self.seed)}-v0"
-
-    @property
-    def dataset_id(self) -> str:
-        return self.full_dataset_id
-
     def _generator_metadata(self) -> dict:
         return {"generator": "activerl.tasks.roundabout_generator.generate_roundabout",
                 "generator_version": GENERATOR_VERSION, "exits": list(DATA_EXITS), "env_kwargs": ENV_KWARGS,
@@ -107,20 +99,12 @@ class RoundaboutTask(Task):
         return t
 
     def _write(self, t: Transitions, dataset_id: str, metadata: dict) -> None:
-        env = self.make_env()
-        ref = self.reference_returns_or_none()
-        # The episodes' outcomes are a record, not a setting: kept beside the checked fields.
-        metadata = {**metadata, "episodes_run": self._summary} if self._summary else metadata
-        minari_io.write_minari(
-            t, dataset_id, self.data_root, observation_space=env.observation_space,
-            action_space=env.action_space, nq=HEADER_DIM, env_spec=env.env_spec(), metadata=metadata,
-            description=f"activerl roundabout: the route expert from the south entry to the "
-                        f"{' and '.join(DATA_EXITS)} exits, alternating, in IDM traffic on highway-env "
-                        f"({len(t)} transitions; infos/qpos + infos/qvel = the scene, "
-                        f"activerl.tasks.roundabout_state)",
-            ref_min_score=None if ref is None else ref.random,
-            ref_max_score=None if ref is None else ref.expert, overwrite=True)
-        shutil.rmtree(self.shard_dir, ignore_errors=True)  # stored: the shards are no longer needed
+        write_generated(
+            t, dataset_id, self.data_root, self.make_env(), HEADER_DIM, metadata,
+            f"activerl roundabout: the route expert from the south entry to the {' and '.join(DATA_EXITS)} "
+            f"exits, alternating, in IDM traffic on highway-env ({len(t)} transitions; infos/qpos + "
+            f"infos/qvel = the scene, activerl.tasks.roundabout_state)",
+            self.reference_returns_or_none(), self._summary, self.shard_dir)
 
     def full_dataset(self, progress: bool = True, workers: int = 1) -> Transitions:
         """The generated expert data (generated on first use, by `workers` processes, and written;

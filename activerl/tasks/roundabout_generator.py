@@ -27,20 +27,17 @@ data). The same seed gives byte-identical arrays.
 from __future__ import annotations
 
 import functools
-import math
 import os
-import tempfile
-from pathlib import Path
 
 import numpy as np
 
 from activerl.datasets.episode_shards import (
     ROW_FIELDS,
     SHARD_SETTINGS,  # noqa: F401  (the work dir's settings file, named here for the tests)
-    assemble,
+    OutcomeTally,
     empty_rows,
-    open_work_dir,
-    run_shards,
+    fitted_shard_episodes,
+    generate_in_shards,
     shard_path,  # noqa: F401
     write_shard,
 )
@@ -129,40 +126,31 @@ def generate_shard(index: int, seed: int, episodes_per_shard: int, exits: tuple[
 def shard_episodes(num_samples: int, horizon: int) -> int:
     """Episodes per shard: `SHARD_EPISODES`, fewer for a dataset that fits in fewer episodes of a
     whole horizon (so a small one runs few episodes it will not keep)."""
-    return max(1, min(SHARD_EPISODES, math.ceil(num_samples / horizon)))
+    return fitted_shard_episodes(num_samples, horizon, SHARD_EPISODES)
 
 
-class _Tally:
-    """The shards' episodes, taken in order until they hold `num_samples` transitions: the kept
-    episodes' outcomes, the west-exit check, and the progress bar."""
+class _Tally(OutcomeTally):
+    """The kept episodes' outcomes (`OutcomeTally`), and the two checks on them: no west exit, and
+    crashes in fewer than `MAX_CRASH_FRACTION` of them."""
 
-    def __init__(self, num_samples: int, seed: int, exits: tuple[str, ...], episodes_per_shard: int,
-                 progress):
-        self.num_samples, self.seed, self.exits = num_samples, seed, exits
-        self.episodes_per_shard, self.progress = episodes_per_shard, progress
-        self.kept = self.episodes = self.shards = 0
-        self.outcomes: dict[str, int] = {}
+    def __init__(self, num_samples: int, seed: int, exits: tuple[str, ...], progress):
+        super().__init__(num_samples, progress)
+        self.seed, self.exits = seed, exits
 
-    @property
-    def full(self) -> bool:
-        return self.kept >= self.num_samples
+    def check_episode(self, episode: int, outcome: str) -> None:
+        if outcome == FORBIDDEN_EXIT:
+            asked = self.exits[episode % len(self.exits)]
+            raise ExpertDataError(f"roundabout data (seed {self.seed}): episode {episode} (expert to the "
+                                  f"{asked} exit) left by the {FORBIDDEN_EXIT} exit, which the offline data "
+                                  f"must never show")
 
-    def add(self, lengths: np.ndarray, outcomes: list[str]) -> None:
-        """Count the next shard (shard `self.shards`)."""
-        first = self.shards * self.episodes_per_shard
-        for k, (length, ended) in enumerate(zip(lengths.tolist(), outcomes, strict=True), start=first):
-            if self.full:
-                break
-            self.episodes += 1
-            self.outcomes[ended] = self.outcomes.get(ended, 0) + 1
-            if ended == FORBIDDEN_EXIT:
-                raise ExpertDataError(f"roundabout data (seed {self.seed}): episode {k} (expert to the "
-                                      f"{self.exits[k % len(self.exits)]} exit) left by the {FORBIDDEN_EXIT} "
-                                      f"exit, which the offline data must never show")
-            if self.progress is not None:
-                self.progress.advance(min(self.kept + length, self.num_samples) - self.kept)
-            self.kept += length
-        self.shards += 1
+    def check_full(self) -> None:
+        crashed = self.outcomes.get("crashed", 0)
+        if crashed >= MAX_CRASH_FRACTION * self.episodes:
+            raise ExpertDataError(
+                f"roundabout data (seed {self.seed}): the expert crashed in {crashed} of {self.episodes} "
+                f"episodes ({100 * crashed / self.episodes:.2f}%); the data needs fewer than "
+                f"{100 * MAX_CRASH_FRACTION:g}% (outcomes: {self.outcomes})")
 
 
 def generate_roundabout(num_samples: int, seed: int, exits: tuple[str, ...] = DATA_EXITS,
@@ -197,33 +185,17 @@ def generate_roundabout(num_samples: int, seed: int, exits: tuple[str, ...] = DA
         episodes_per_shard = shard_episodes(num_samples, RoundaboutDrivingEnv(**env_kwargs).horizon)
     if episodes_per_shard < 1:
         raise ValueError(f"Expect `episodes_per_shard` to be at least 1, actually: {episodes_per_shard}")
-    if work_dir is None:
-        with tempfile.TemporaryDirectory(prefix="roundabout-shards-") as tmp:
-            return generate_roundabout(num_samples, seed, exits, env_kwargs, progress, workers, tmp,
-                                       episodes_per_shard)
-    work_dir = Path(work_dir)
-    open_work_dir(work_dir, {"generator_version": GENERATOR_VERSION, "seed": seed, "exits": list(exits),
-                              "env_kwargs": env_kwargs, "episodes_per_shard": episodes_per_shard})
-    if progress is not None:
-        progress.phase(f"generating roundabout ({' / '.join(exits)} exits, {workers} "
-                       f"worker{'s' if workers > 1 else ''})", num_samples)
-    tally = _Tally(num_samples, seed, exits, episodes_per_shard, progress)
+    tally = _Tally(num_samples, seed, exits, progress)
     run_shard = functools.partial(generate_shard, seed=seed, episodes_per_shard=episodes_per_shard,
-                                  exits=exits, env_kwargs=env_kwargs, work_dir=str(work_dir))
-    run_shards(tally, run_shard, work_dir, episodes_per_shard, ROW_FIELDS, workers)
-    crashed = tally.outcomes.get("crashed", 0)
-    if crashed >= MAX_CRASH_FRACTION * tally.episodes:
-        raise ExpertDataError(f"roundabout data (seed {seed}): the expert crashed in {crashed} of "
-                              f"{tally.episodes} episodes ({100 * crashed / tally.episodes:.2f}%); the data "
-                              f"needs fewer than {100 * MAX_CRASH_FRACTION:g}% (outcomes: {tally.outcomes})")
-    t = _assemble(work_dir, tally.shards, num_samples, episodes_per_shard, seed)
+                                  exits=exits, env_kwargs=env_kwargs)
+    # what the shards depend on (shards made otherwise are removed)
+    settings = {"generator_version": GENERATOR_VERSION, "seed": seed, "exits": list(exits),
+                "env_kwargs": env_kwargs, "episodes_per_shard": episodes_per_shard}
+    out = generate_in_shards(
+        tally, run_shard, work_dir, settings, episodes_per_shard, _rows, workers,
+        f"generating roundabout ({' / '.join(exits)} exits, {workers} worker{'s' if workers > 1 else ''})",
+        "roundabout data", temp_prefix="roundabout-shards-")
+    t = Transitions(**out, source=f"<generated roundabout, {num_samples} samples, seed {seed}>")
     summary = {"episodes": tally.episodes, "outcomes": dict(sorted(tally.outcomes.items())),
-               "crash_fraction": crashed / tally.episodes}
+               "crash_fraction": tally.outcomes.get("crashed", 0) / tally.episodes}
     return t, summary
-
-
-def _assemble(work_dir: Path, shards: int, num_samples: int, episodes_per_shard: int,
-              seed: int) -> Transitions:
-    out = assemble(work_dir, shards, num_samples, episodes_per_shard, _rows(num_samples),
-                   "roundabout data")
-    return Transitions(**out, source=f"<generated roundabout, {num_samples} samples, seed {seed}>")
