@@ -57,7 +57,7 @@ from activerl.datasets.replay_buffer import Batch
 from activerl.datasets.transitions import DataSpec
 from activerl.learners import checkpoint
 from activerl.learners.acting import make_acting
-from activerl.learners.iql import expectile_loss
+from activerl.learners.iql import expectile_value_loss, v_target_critic_loss
 from activerl.learners.networks import (
     Critic,
     GaussianActor,
@@ -190,19 +190,19 @@ def begin_finetune(state: BPPOState, total_steps: int) -> BPPOState:
 
 
 def value_loss(params, state: BPPOState, batch: Batch) -> tuple[jax.Array, dict]:
+    """IQL's value step on the one target Q (at the default expectile 0.5, half the squared error)."""
     q = _critic(state.config).apply(state.target_critic, batch.observations, batch.actions)
-    v = _value(state.config).apply(params, batch.observations)
-    loss = expectile_loss(q - v, state.config.value_expectile).mean()
-    return loss, {"value/loss": loss, "value/v": v.mean()}
+    return expectile_value_loss(
+        params, _value(state.config), batch.observations, q, state.config.value_expectile
+    )
 
 
 def critic_loss(params, state: BPPOState, batch: Batch) -> tuple[jax.Array, dict]:
+    """IQL's critic step, on the raw rewards: Q regresses r + gamma (1 - d) V(s')."""
     cfg = state.config
-    next_v = _value(cfg).apply(state.value, batch.next_observations)
-    target = jax.lax.stop_gradient(batch.rewards + cfg.discount * (1.0 - batch.terminals) * next_v)
-    q = _critic(cfg).apply(params, batch.observations, batch.actions)
-    loss = ((q - target) ** 2).mean()
-    return loss, {"critic/loss": loss, "critic/q": q.mean()}
+    return v_target_critic_loss(
+        params, _critic(cfg), _value(cfg), state.value, batch, batch.rewards, cfg.discount
+    )
 
 
 def bc_loss(params, state: BPPOState, batch: Batch) -> tuple[jax.Array, dict]:

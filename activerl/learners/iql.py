@@ -40,6 +40,7 @@ from activerl.datasets.transitions import DataSpec
 from activerl.learners import checkpoint
 from activerl.learners.acting import make_acting
 from activerl.learners.networks import (
+    Critic,
     CriticEnsemble,
     GaussianActor,
     PolicyOutput,
@@ -169,11 +170,37 @@ def expectile_loss(diff: jax.Array, expectile: float) -> jax.Array:
     return jnp.where(diff > 0, expectile, 1.0 - expectile) * diff**2
 
 
+def expectile_value_loss(
+    params, value_net: ValueNet, observations: jax.Array, q: jax.Array, expectile: float
+) -> tuple[jax.Array, dict]:
+    """IQL's value step, shared with BPPO: V(s) (`value_net` at `params`) regressed on the fixed
+    targets `q` [B] by expectile loss."""
+    v = value_net.apply(params, observations)
+    loss = expectile_loss(q - v, expectile).mean()
+    return loss, {"value/loss": loss, "value/v": v.mean()}
+
+
+def v_target_critic_loss(
+    params,
+    critic_net: Critic | CriticEnsemble,
+    value_net: ValueNet,
+    value_params,
+    batch: Batch,
+    rewards: jax.Array,
+    discount: float,
+) -> tuple[jax.Array, dict]:
+    """IQL's critic step, shared with BPPO: (rewards + gamma (1 - d) V(s') - Q(s, a))^2, averaged
+    over the batch and summed over an ensemble's members (Q [E, B]; a single critic's [B] is one)."""
+    next_v = value_net.apply(value_params, batch.next_observations)
+    target = jax.lax.stop_gradient(rewards + discount * (1.0 - batch.terminals) * next_v)
+    q = critic_net.apply(params, batch.observations, batch.actions)
+    loss = ((q - target) ** 2).mean(-1).sum()
+    return loss, {"critic/loss": loss, "critic/q": q.mean()}
+
+
 def value_loss(params, state: IQLState, batch: Batch) -> tuple[jax.Array, dict]:
     q = _critic(state.config).apply(state.target_critic, batch.observations, batch.actions).min(0)
-    v = _value(state.config).apply(params, batch.observations)
-    loss = expectile_loss(q - v, state.config.expectile).mean()
-    return loss, {"value/loss": loss, "value/v": v.mean()}
+    return expectile_value_loss(params, _value(state.config), batch.observations, q, state.config.expectile)
 
 
 def actor_loss(params, state: IQLState, batch: Batch) -> tuple[jax.Array, dict]:
@@ -189,11 +216,7 @@ def actor_loss(params, state: IQLState, batch: Batch) -> tuple[jax.Array, dict]:
 def critic_loss(params, state: IQLState, batch: Batch) -> tuple[jax.Array, dict]:
     cfg = state.config
     rewards = batch.rewards * cfg.reward_scale + cfg.reward_shift
-    next_v = _value(cfg).apply(state.value, batch.next_observations)
-    target = jax.lax.stop_gradient(rewards + cfg.discount * (1.0 - batch.terminals) * next_v)
-    q = _critic(cfg).apply(params, batch.observations, batch.actions)  # [2, B]
-    loss = ((q - target) ** 2).mean(1).sum()
-    return loss, {"critic/loss": loss, "critic/q": q.mean()}
+    return v_target_critic_loss(params, _critic(cfg), _value(cfg), state.value, batch, rewards, cfg.discount)
 
 
 @jax.jit
