@@ -89,10 +89,20 @@ def _show(cmd: Show) -> int:
 
     task = get_task(cmd.task, num_samples=cmd.num_samples, seed=cmd.seed)
     view = task.maze_view()
-    if view is None:
-        raise ValueError(f"`data show` draws maze tasks only (maze2d, antmaze); {task.name} is {task.family}")
+    if view is None and task.family != "go1":
+        raise ValueError(f"`data show` draws maze tasks (maze2d, antmaze) and the go1 terrains; "
+                         f"{task.name} is {task.family}")
     data = task.offline_dataset()
     xy = task.trajectory_positions(data)
+    out = Path(cmd.out) if cmd.out is not None else Path(f"{task.name}.png")
+    if view is None:  # go1: the three terrains, the flat-ground data on the one it was recorded on
+        from activerl.report.terrain_plot import terrain_figure
+        from activerl.tasks.go1 import DATA_TERRAIN
+
+        terrain_figure(task.collection_terrain, xy, [], out, title=f"{task.name}: {len(data):,} transitions",
+                       max_offline_points=cmd.max_points, data_terrain=DATA_TERRAIN)
+        print(f"wrote {out}")
+        return 0
     if len(xy) > cmd.max_points:
         xy = xy[np.sort(np.random.default_rng(0).choice(len(xy), cmd.max_points, replace=False))]
     layout = view.layout
@@ -103,7 +113,6 @@ def _show(cmd: Show) -> int:
     draw_goal(ax, view.goal_xy)
     ax.set_title(f"{task.name}: {len(data):,} transitions", fontsize=9)
     ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.02), fontsize=7, frameon=False)
-    out = Path(cmd.out) if cmd.out is not None else Path(f"{task.name}.png")
     save_figure(fig, out)
     print(f"wrote {out}")
     return 0

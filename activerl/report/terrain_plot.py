@@ -72,9 +72,11 @@ def _counts(name: str) -> str:
 
 def terrain_figure(collection_terrain: str, offline_xy: np.ndarray | None,
                    panels: list[tuple[str, list[Positions]]], path, title: str,
-                   terrains: tuple[str, ...] = tuple(LAYOUTS), max_offline_points: int = 20_000) -> None:
-    """Top row: `terrains` from above. Bottom row, one panel per (title, epochs' positions): the
-    collection terrain with the offline data's positions (grey) and the collected paths coloured
+                   terrains: tuple[str, ...] = tuple(LAYOUTS), max_offline_points: int = 20_000,
+                   data_terrain: str | None = None) -> None:
+    """Top row: `terrains` from above, the offline data's positions (grey) drawn on `data_terrain`
+    if given (the terrain it was recorded on). Bottom row, one panel per (title, epochs'
+    positions): the collection terrain with the offline positions and the collected paths coloured
     by epoch, their starts in red. With no panels, the top row alone."""
     built = {name: make_terrain(name) for name in (*terrains, collection_terrain)}
     extreme = max(float(np.abs(t.heights).max()) for t in built.values()) or 1.0
@@ -83,17 +85,20 @@ def terrain_figure(collection_terrain: str, offline_xy: np.ndarray | None,
     rows = 2 if panels else 1
     fig, axes = plt.subplots(rows, columns, figsize=(PANEL * columns, PANEL * rows + 0.8), squeeze=False,
                              layout="constrained")
+    offline = (None if offline_xy is None
+               else subsample(np.asarray(offline_xy, np.float32), max_offline_points))
     image = None
     for ax, name in zip(axes[0], terrains, strict=False):
         image = draw_terrain(ax, built[name], norm)
         ax.set_title(f"{name}\n{_counts(name)}", fontsize=9)
+        if name == data_terrain and offline is not None:
+            draw_positions(ax, offline, c="0.25", s=0.4, alpha=0.25)
+            ax.set_title(f"{name}\n{_counts(name)}; the offline data ({len(offline_xy):,} steps)", fontsize=9)
     for ax in axes[0][len(terrains):]:
         ax.axis("off")
     if image is not None:
         fig.colorbar(image, ax=axes[0].tolist(), location="right", shrink=0.8, label="height [m]")
     if panels:
-        offline = (None if offline_xy is None
-                   else subsample(np.asarray(offline_xy, np.float32), max_offline_points))
         most_epochs = max(len(epochs) for _, epochs in panels)
         for ax, (name, epochs) in zip(axes[1], panels, strict=False):
             draw_terrain(ax, built[collection_terrain], norm)

@@ -32,3 +32,13 @@ def test_unknown_task_lists_known_ones(capsys, tmp_path, monkeypatch):
     assert main(["data", "make", "maze2d-tiny"]) == 2
     err = capsys.readouterr().err
     assert "unknown task 'maze2d-tiny'" in err and "maze2d-large-hard" in err
+
+
+def test_show_draws_the_go1_terrains_and_refuses_a_task_without_a_map(capsys, tmp_path, monkeypatch):
+    monkeypatch.setenv("ACTIVERL_DATA_DIR", str(tmp_path))
+    args = ["go1-hard", "--num-samples", "150", "--seed", "2"]
+    png = tmp_path / "terrains.png"
+    assert main(["data", "show", *args, "--out", str(png)]) == 0  # generates the tiny data first
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["data", "show", "roundabout", "--out", str(tmp_path / "r.png")]) == 2
+    assert "maze tasks (maze2d, antmaze) and the go1 terrains; roundabout is roundabout" in capsys.readouterr().err
