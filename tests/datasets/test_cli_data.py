@@ -41,4 +41,5 @@ def test_show_draws_the_go1_terrains_and_refuses_a_task_without_a_map(capsys, tm
     assert main(["data", "show", *args, "--out", str(png)]) == 0  # generates the tiny data first
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert main(["data", "show", "roundabout", "--out", str(tmp_path / "r.png")]) == 2
-    assert "maze tasks (maze2d, antmaze) and the go1 terrains; roundabout is roundabout" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "maze tasks (maze2d, antmaze) and the go1 terrains; roundabout is roundabout" in err
