@@ -274,8 +274,8 @@ def _evolution_figure(task_name: str, record, out: Path, show, offline_xy: dict)
     return [f"### Dataset evolution: {task_name}, {record.label}", "", f"![evolution]({name})", ""]
 
 
-# The methods of the roundabout figure, one panel each (the paper's figure), in this order.
-ROUNDABOUT_METHODS = ("finetune", "rnd", "active")
+# The methods of the roundabout and terrain figures, one panel each (the paper's figure), in this order.
+PANEL_METHODS = ("finetune", "rnd", "active")
 
 
 def _method_panels(by_label: dict, methods: tuple[str, ...]) -> tuple[list, list]:
@@ -302,7 +302,7 @@ def _method_panels(by_label: dict, methods: tuple[str, ...]) -> tuple[list, list
 
 def _terrain_figures(grouped, out: Path) -> list[str]:
     """For Go1 tasks, the terrain figure (`report.terrain_plot`): the three terrains, and where
-    each of ROUNDABOUT_METHODS' collected trajectories went on the task's collection terrain."""
+    each of PANEL_METHODS' collected trajectories went on the task's collection terrain."""
     from activerl.report.terrain_plot import terrain_figure
     from activerl.tasks import get_task
 
@@ -310,7 +310,7 @@ def _terrain_figures(grouped, out: Path) -> list[str]:
     for task_name, by_label in sorted(grouped.items()):
         if task_family(task_name) != "go1":
             continue
-        panels, shown = _method_panels(by_label, ROUNDABOUT_METHODS)
+        panels, shown = _method_panels(by_label, PANEL_METHODS)
         if not panels:
             continue
         cfg = shown[0].config
@@ -338,14 +338,14 @@ def _roundabout_figures(grouped, out: Path) -> list[str]:
 
 
 def _roundabout_figure(task_name: str, by_label: dict, out: Path) -> list[str]:
-    """The figure from the lowest seed of each of ROUNDABOUT_METHODS (its preset, else its first
+    """The figure from the lowest seed of each of PANEL_METHODS (its preset, else its first
     variant) whose summary kept positions, and its markdown; [] where none did. The ring points
     take their colour from active's epoch-0 candidate uncertainties (the model whose scores chose
     its starts), else from the first panel's run that kept them."""
     from activerl.report.roundabout_plot import roundabout_figure
     from activerl.tasks import get_task
 
-    panels, shown = _method_panels(by_label, ROUNDABOUT_METHODS)
+    panels, shown = _method_panels(by_label, PANEL_METHODS)
     if not panels:
         return []
     ranked = sorted(shown, key=lambda r: r.method != "active")

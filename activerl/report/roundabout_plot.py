@@ -15,13 +15,12 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.cm import ScalarMappable  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
-from matplotlib.colors import BoundaryNorm, LogNorm, Normalize  # noqa: E402
+from matplotlib.colors import LogNorm, Normalize  # noqa: E402
 
 from activerl.experiment.run_dir import Positions  # noqa: E402
 from activerl.report.maze_plot import draw_positions, save_figure  # noqa: E402
-from activerl.report.trajectories import draw_collected, subsample  # noqa: E402
+from activerl.report.trajectories import draw_collected, epoch_colorbar, subsample  # noqa: E402
 from activerl.tasks.roundabout import CANDIDATE_DRAWS  # noqa: E402
 from activerl.tasks.roundabout_env import EXITS, RING_POINTS, ring_waypoint  # noqa: E402
 
@@ -145,16 +144,10 @@ def roundabout_figure(task, offline_xy: np.ndarray, ring_uncertainty: np.ndarray
         draw_positions(ax, offline, c="0.75", s=0.4, alpha=0.2)
         ax.scatter(ring[:, 0], ring[:, 1], s=40, facecolors="none", edgecolors="black", linewidths=0.8,
                    zorder=8)
-        # colours by epoch on one scale for every panel (draw_collected spreads its own over the epochs)
-        padded = [*epochs, *[Positions(np.zeros((0, 2), np.float32), np.zeros(0, bool), 0)]
-                  * (most_epochs - len(epochs))]
-        draw_collected(ax, padded, cmap=EPOCH_CMAP)
+        draw_collected(ax, epochs, cmap=EPOCH_CMAP, num_colours=most_epochs)  # one scale for every panel
         steps = sum(p.steps for p in epochs)
         ax.set_title(f"{name}\n{steps:,} collected steps over {len(epochs)} epochs", fontsize=9)
     axes[1].legend(loc="lower left", fontsize=7)
-    norm = BoundaryNorm(np.arange(0.5, most_epochs + 1.5), plt.get_cmap(EPOCH_CMAP).N)
-    bar = fig.colorbar(ScalarMappable(norm=norm, cmap=EPOCH_CMAP), ax=axes[1:], location="bottom",
-                       shrink=0.5, pad=0.02, label="epoch of the collected trajectory")
-    bar.set_ticks(range(1, most_epochs + 1))
+    epoch_colorbar(fig, axes[1:], most_epochs, EPOCH_CMAP, location="bottom", shrink=0.5, pad=0.02)
     fig.suptitle(title, fontsize=11, y=1.04)  # above the panel titles (constrained layout overlaps them)
     save_figure(fig, path)

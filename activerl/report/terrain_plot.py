@@ -16,12 +16,11 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.cm import ScalarMappable  # noqa: E402
-from matplotlib.colors import BoundaryNorm, TwoSlopeNorm  # noqa: E402
+from matplotlib.colors import TwoSlopeNorm  # noqa: E402
 
 from activerl.experiment.run_dir import Positions  # noqa: E402
 from activerl.report.maze_plot import draw_positions, save_figure  # noqa: E402
-from activerl.report.trajectories import draw_collected, subsample  # noqa: E402
+from activerl.report.trajectories import draw_collected, epoch_colorbar, subsample  # noqa: E402
 from activerl.tasks.go1_terrain import BORDER, CELL, GRID, HORIZONTAL, LAYOUTS, Terrain, make_terrain  # noqa: E402
 
 KIND_LETTERS = {"up": "U", "down": "D", "obstacles": "O", "uneven": "R", "flat": ""}
@@ -104,19 +103,13 @@ def terrain_figure(collection_terrain: str, offline_xy: np.ndarray | None,
             draw_terrain(ax, built[collection_terrain], norm)
             if offline is not None:
                 draw_positions(ax, offline, c="0.45", s=0.4, alpha=0.2)
-            # one epoch scale for every panel (draw_collected spreads its own over the epochs)
-            padded = [*epochs, *[Positions(np.zeros((0, 2), np.float32), np.zeros(0, bool), 0)]
-                      * (most_epochs - len(epochs))]
-            draw_collected(ax, padded, cmap=EPOCH_CMAP)
+            draw_collected(ax, epochs, cmap=EPOCH_CMAP, num_colours=most_epochs)  # one scale for every panel
             steps = sum(p.steps for p in epochs)
             ax.set_title(f"{name} on {collection_terrain}\n{steps:,} collected steps over "
                          f"{len(epochs)} epochs", fontsize=9)
         for ax in axes[1][len(panels):]:
             ax.axis("off")
         axes[1][0].legend(loc="lower left", fontsize=7)
-        bar_norm = BoundaryNorm(np.arange(0.5, most_epochs + 1.5), plt.get_cmap(EPOCH_CMAP).N)
-        bar = fig.colorbar(ScalarMappable(norm=bar_norm, cmap=EPOCH_CMAP), ax=axes[1].tolist(),
-                           location="right", shrink=0.8, label="epoch of the collected trajectory")
-        bar.set_ticks(range(1, most_epochs + 1))
+        epoch_colorbar(fig, axes[1].tolist(), most_epochs, EPOCH_CMAP, location="right", shrink=0.8)
     fig.suptitle(title, fontsize=11)
     save_figure(fig, path)

@@ -11,8 +11,9 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.cm import ScalarMappable  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
-from matplotlib.colors import LogNorm  # noqa: E402
+from matplotlib.colors import BoundaryNorm, LogNorm  # noqa: E402
 
 from activerl.experiment.run_dir import Positions  # noqa: E402
 from activerl.report.maze_plot import (  # noqa: E402
@@ -51,12 +52,14 @@ def maze_view_of(task) -> MazeView:
     return view
 
 
-def draw_collected(ax, epochs: list[Positions], cmap: str = "viridis", starts: bool = True) -> None:
+def draw_collected(ax, epochs: list[Positions], cmap: str = "viridis", starts: bool = True,
+                   num_colours: int | None = None) -> None:
     """The path of each epoch's trajectories (colour = epoch) and the trajectory starts (red).
     A path joins the positions the run's summary kept (each trajectory's start and every k-th
     step after it, a few hundredths of a maze unit apart), so it reads as the dense trail of
-    every step would."""
-    colours = plt.get_cmap(cmap)(np.linspace(0.0, 1.0, max(len(epochs), 1)))
+    every step would. The colours spread over `num_colours` epochs (default: these), so panels
+    of runs with fewer epochs share one scale."""
+    colours = plt.get_cmap(cmap)(np.linspace(0.0, 1.0, max(num_colours or len(epochs), 1)))
     for colour, p in zip(colours, epochs, strict=False):
         if len(p.xy):
             paths = np.split(p.xy, np.flatnonzero(p.starts)[1:])
@@ -68,6 +71,15 @@ def draw_collected(ax, epochs: list[Positions], cmap: str = "viridis", starts: b
             s = np.concatenate(s)
             ax.scatter(s[:, 0], s[:, 1], s=10, c="red", marker="o", edgecolors="none", zorder=7,
                        label="trajectory starts")
+
+
+def epoch_colorbar(fig, axes, num_epochs: int, cmap: str = "viridis", **kwargs):
+    """A colour bar of epochs 1..num_epochs, one step each, as `draw_collected` colours them."""
+    norm = BoundaryNorm(np.arange(0.5, num_epochs + 1.5), plt.get_cmap(cmap).N)
+    bar = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=axes,
+                       label="epoch of the collected trajectory", **kwargs)
+    bar.set_ticks(range(1, num_epochs + 1))
+    return bar
 
 
 def collected_trajectories_figure(task, offline_xy: np.ndarray, panels: list[tuple[str, list[Positions]]],
