@@ -19,6 +19,7 @@ import numpy as np  # noqa: E402
 
 from activerl.report.maze_plot import save_figure  # noqa: E402
 from activerl.report.runs import RunRecord  # noqa: E402
+from activerl.report.stats import curve_from_runs, final_score  # noqa: E402
 
 METHOD = "active"
 PANEL = 3.6  # [inches]
@@ -26,18 +27,22 @@ PANEL = 3.6  # [inches]
 
 def exploration_cells(by_label: dict[str, list[RunRecord]], key: str = "score_mean",
                       method: str = METHOD) -> dict[tuple[float, float], list[float]]:
-    """(epsilon, beta) -> the final `key` of each of `method`'s runs made with them."""
+    """(epsilon, beta) -> the final `key` of each of `method`'s runs made with them: per method
+    label, the task tables' final score (`stats.final_score`, at the last epoch all its seeds
+    reached), runs without the score left out."""
     cells: dict[tuple[float, float], list[float]] = {}
     for runs in by_label.values():
+        by_setting: dict[tuple[float, float], list[RunRecord]] = {}
         for run in runs:
-            if run.method != method:
-                continue
             agent = run.config.get("agent", {})
             eps, beta = agent.get("epsilon"), agent.get("noise_scale")
-            final = run.metrics[-1].get(key) if run.metrics else None
-            if eps is None or beta is None or final is None:
-                continue
-            cells.setdefault((float(eps), float(beta)), []).append(float(final))
+            if run.method == method and eps is not None and beta is not None and run.metrics:
+                by_setting.setdefault((float(eps), float(beta)), []).append(run)
+        for setting, same in by_setting.items():
+            finals = final_score(curve_from_runs(same, key))
+            finals = [float(x) for x in finals if np.isfinite(x)]
+            if finals:
+                cells.setdefault(setting, []).extend(finals)
     return cells
 
 

@@ -17,7 +17,7 @@ from activerl.report.runs import RunRecord
 def _run(method: str, eps: float, beta: float, seed: int, final: float | None) -> RunRecord:
     config = {"agent": {"epsilon": eps, "noise_scale": beta}, "variant": f"e{eps}-b{beta}"}
     return RunRecord(Path(f"/runs/{method}/{eps}/{beta}/{seed}"), "maze2d-medium-easy", "td3bc", method, seed,
-                     config, ({"score_mean": 0.0}, {"score_mean": final}))
+                     config, ({"env_steps": 0, "score_mean": 0.0}, {"env_steps": 5000, "score_mean": final}))
 
 
 def _grid() -> dict:
