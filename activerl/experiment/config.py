@@ -72,7 +72,7 @@ class ExperimentConfig:
     method: str  # a preset of `activerl.experiment.methods`
     learner: str  # "td3bc", "iql", "cql", "bc", "bppo"
     seed: int  # seeds the learner, the models, the agent and the evaluation resets
-    protocol: str  # the preset the numbers below came from ("cpu", "paper", or "custom")
+    protocol: str  # the preset ("cpu", "paper", "online") the fields below start from
     epochs: int  # E: collect-train-refit-evaluate rounds
     steps_per_epoch: int  # X: environment steps collected per epoch (exactly)
     offline_steps: int  # learner gradient steps in the offline phase

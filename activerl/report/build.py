@@ -229,8 +229,8 @@ def _scales_agree(by_label: dict) -> bool:
 def _evolution_variants(by_label: dict, wanted: tuple[str, ...] | None) -> list[str]:
     """The variants to draw: `wanted`, else the presets if the task has them, else every variant
     with both an active and a finetune run (so the figures come in comparable pairs)."""
-    paired = sorted({r[0].variant for r in by_label.values() if r[0].name == "active"}
-                    & {r[0].variant for r in by_label.values() if r[0].name == "finetune"})
+    paired = sorted({r[0].variant for r in by_label.values() if r[0].method == "active"}
+                    & {r[0].variant for r in by_label.values() if r[0].method == "finetune"})
     if wanted is not None:
         return [v for v in wanted if any(r[0].variant == v for r in by_label.values())]
     return [""] if "" in paired else paired
@@ -243,7 +243,7 @@ def _evolution_figures(grouped, out: Path, show, variants: tuple[str, ...] | Non
         for variant in _evolution_variants(by_label, variants):
             for name in ("active", "finetune"):
                 runs = next((rs for rs in by_label.values()
-                             if rs[0].name == name and rs[0].variant == variant), None)
+                             if rs[0].method == name and rs[0].variant == variant), None)
                 if runs is not None:
                     md += _evolution_figure(task_name, runs[0], out, show, offline_xy)
     return md

@@ -206,6 +206,10 @@ def test_evolution_figures_pick_the_presets_else_the_paired_variants(tmp_path):
     write_run(tmp_path, task, "finetune", 0, [0, 1])
     write_run(tmp_path, task, "active", 0, [0, 1])
     assert _evolution_variants(group_runs(find_runs(tmp_path))[task], None) == [""]
+    # a learner other than TD3+BC names its runs "iql-active": the figure picks them by method
+    write_run(tmp_path, "antmaze-umaze-30", "finetune", 0, [0, 1], variant="x", learner="iql")
+    write_run(tmp_path, "antmaze-umaze-30", "active", 0, [0, 1], variant="x", learner="iql")
+    assert _evolution_variants(group_runs(find_runs(tmp_path))["antmaze-umaze-30"], None) == ["x"]
 
 
 def test_machines_line_counts_the_cpus_runs_were_made_on(tmp_path):
