@@ -3,10 +3,11 @@
     python benchmarks/online_update_interleave.py --steps 30000 --seeds 0       # maze2d-umaze
     python benchmarks/online_update_interleave.py --task maze2d-medium --steps 50000 --seeds 0 1
 
-The paper's online runs update after every transition (TD3 once per step). Our `online` protocol
-collects X = 1,000 transitions with a fixed policy, then trains Y = 1 update per collected step
-in one `lax.scan` (`experiment/methods.py`), since a Python round trip per update costs more than
-the update. Both ways run here on the same task, seed and budget, one after the other: the same
+The paper's online runs update after every transition (TD3 once per step). A `lax.scan` of many
+updates costs less than a Python round trip per update, so our loop trains in blocks: first
+Y = 1 update per collected step after each X = 1,000 (the `online` protocol's first stand-in),
+now every 50 steps while collecting (`ExperimentConfig.update_every`, the protocol's since this
+check: `--ways blocks --block 50`). Both ways run here on the same task, seed and budget, one after the other: the same
 `online-td3` learner config (TD3+BC with bc_weight 0, no observation standardisation, its
 Gaussian exploration noise), no warm-up, a buffer that starts empty, `--steps` environment steps
 and as many updates (none until the buffer holds a batch). "paper" updates after each step;
@@ -41,6 +42,7 @@ class Args:
     eval_every: int = 5000
     eval_episodes: int = 10
     seeds: tuple[int, ...] = (0,)
+    ways: tuple[str, ...] = ("paper", "blocks")  # "paper": update after each step; "blocks": every --block
 
 
 def empty_buffer(capacity: int, obs_dim: int, act_dim: int) -> BufferArrays:
@@ -95,9 +97,12 @@ def run(way: str, args: Args, seed: int) -> list[tuple[int, float]]:
 def main(args: Args) -> None:
     print(f"{args.task}: TD3 from scratch, {args.steps:,} steps = updates, blocks of {args.block}, "
           f"{args.eval_episodes} evaluation episodes every {args.eval_every:,} steps")
-    finals: dict[str, list[float]] = {"paper": [], "blocks": []}
+    unknown = set(args.ways) - {"paper", "blocks"}
+    if unknown:
+        raise SystemExit(f"--ways: unknown {sorted(unknown)}; known: paper, blocks")
+    finals: dict[str, list[float]] = {way: [] for way in args.ways}
     for seed in args.seeds:
-        for way in ("paper", "blocks"):
+        for way in args.ways:
             t0 = time.time()
             scores = run(way, args, seed)
             print(f"seed {seed} {way:>6}: " + ", ".join(f"{s // 1000}k {v:.1f}" for s, v in scores)

@@ -241,10 +241,17 @@ class ActiveAgent:
 
     def take_pending(self, first_episode_id: int) -> Transitions:
         """The recorded transitions as arrays (episode ids from the done flags), clearing them."""
-        rows, self._pending = self._pending, []
+        collected = self.pending_transitions(first_episode_id)
+        self._pending = []
+        return collected
+
+    def pending_transitions(self, first_episode_id: int, start: int = 0) -> Transitions:
+        """The recorded transitions from the `start`-th on, as arrays, keeping them recorded; their
+        episode ids are those `take_pending` will give them (counted from the first recorded row)."""
+        rows = self._pending
         n = len(rows)
         obs_dim, act_dim = self.buffer.obs_dim, self.buffer.act_dim
-        if n == 0:
+        if n <= start:
             z = np.zeros
             return Transitions(z((0, obs_dim), np.float32), z((0, act_dim), np.float32), z(0, np.float32),
                                z((0, obs_dim), np.float32), z(0, bool), z(0, bool), z(0, np.int64))
@@ -252,6 +259,9 @@ class ActiveAgent:
         timeouts = np.array([r[5] for r in rows])
         ends = terminals | timeouts
         episode_ids = first_episode_id + np.concatenate([[0], np.cumsum(ends[:-1])]).astype(np.int64)
+        if start:
+            rows, terminals, timeouts, episode_ids = (rows[start:], terminals[start:], timeouts[start:],
+                                                      episode_ids[start:])
         return Transitions(
             observations=np.stack([r[0] for r in rows]), actions=np.stack([r[1] for r in rows]),
             rewards=np.array([r[2] for r in rows], np.float32),

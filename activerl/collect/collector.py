@@ -13,11 +13,15 @@ Flags on the last transition of a trajectory:
 | the MDP terminated      | True      | False    |
 | horizon / cap / known   | False     | True     |
 | budget exhausted (cut)  | False     | True     |
+
+With an `Interleave`, the learner also trains every few steps on what was collected so far, so the
+policy changes within the collection, as in the paper's online (from-scratch) loop.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import typing
 
 import numpy as np
 
@@ -50,10 +54,23 @@ class TrajectoryRecord:
         return dataclasses.asdict(self)
 
 
+@dataclasses.dataclass(frozen=True)
+class Interleave:
+    """Learner updates during a collection: after every `every` steps, and after the last, the
+    collector hands the rows collected since the previous call to `train(rows, steps_so_far)`,
+    which may change the agent's policy for the steps that follow (the paper's online loop)."""
+
+    every: int
+    train: typing.Callable[[Transitions, int], None]
+
+
 class Collector:
     def __init__(self, task: Task, env: ResettableEnv, agent: ActiveAgent):
         self.task, self.env, self.agent = task, env, agent
         self._sim_states: list[np.ndarray] = []  # of the collection in progress
+        self._interleave: Interleave | None = None
+        self._handed = 0  # rows of the collection in progress already handed to `_interleave.train`
+        self._first_id = self._budget = 0
 
     def _start(self) -> tuple[np.ndarray, float | None, float | None, tuple[np.ndarray, int] | None]:
         """(observation, candidates' max and median uncertainty, travel (target, cluster) or None)."""
@@ -105,13 +122,30 @@ class Collector:
                   else "budget" if remaining == 1 else None)
         return next_obs, float(reward), bool(terminated), reason
 
-    def collect(self, budget: int, first_episode_id: int) -> tuple[Transitions, list[TrajectoryRecord]]:
-        """Exactly `budget` transitions (never more), with episode ids from `first_episode_id`."""
+    def _observed(self) -> None:
+        """After each recorded step: hand the rows since the last call on to `_interleave.train`
+        when `every` more have been collected or the budget is spent."""
+        done = len(self._sim_states)
+        il = self._interleave
+        if il is None or (done % il.every and done < self._budget):
+            return
+        rows = self.agent.pending_transitions(self._first_id, start=self._handed)
+        rows = dataclasses.replace(rows, sim_states=np.stack(self._sim_states[self._handed:]))
+        self._handed = done
+        il.train(rows, done)
+
+    def collect(self, budget: int, first_episode_id: int,
+                interleave: Interleave | None = None) -> tuple[Transitions, list[TrajectoryRecord]]:
+        """Exactly `budget` transitions (never more), with episode ids from `first_episode_id`; with
+        `interleave`, the learner trains on them while they are collected (see `Interleave`)."""
         if budget <= 0:
             raise ValueError(f"Expect `budget` to be positive, actually: {budget}")
+        if interleave is not None and interleave.every < 1:
+            raise ValueError(f"Expect `interleave.every` >= 1, actually: {interleave.every}")
         agent = self.agent
         records: list[TrajectoryRecord] = []
         self._sim_states = []
+        self._interleave, self._handed, self._first_id, self._budget = interleave, 0, first_episode_id, budget
         remaining = budget
         cap = agent.config.termination.max_trajectory_steps
         while remaining > 0:
@@ -130,6 +164,7 @@ class Collector:
                     reached = agent.travel_reached(next_obs, target)
                     agent.observe(obs, action, reward, next_obs, terminal=terminated,
                                   timeout=reason is not None and not terminated)
+                    self._observed()
                     obs = next_obs
 
             # --- Explore with pi until beta (or the episode, the cap, the budget) stops ---
@@ -148,6 +183,7 @@ class Collector:
                     uncertainties.append(agent.last_state_uncertainty)
                 agent.observe(obs, action, reward, next_obs, terminal=terminated,
                               timeout=reason is not None and not terminated)
+                self._observed()
                 obs = next_obs
             records.append(TrajectoryRecord(
                 start_observation=[float(x) for x in start_obs],
@@ -169,4 +205,5 @@ class Collector:
         collected = agent.take_pending(first_episode_id)
         collected = dataclasses.replace(collected, sim_states=np.stack(self._sim_states),
                                         source="<collected>")
+        self._interleave = None
         return collected, records

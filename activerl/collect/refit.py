@@ -50,6 +50,9 @@ class RefitPlan:
     # The model's batches: this share from the newest collection (None: the model config's own).
     model_recent_fraction: float | None = None
     chunk: int = 5000  # gradient steps per jitted call
+    # `new` already went into the buffer while it was collected (`collect.collector.Interleave`):
+    # it is only marked recent here
+    new_in_buffer: bool = False
 
 
 def _chunks(total: int, chunk: int) -> list[int]:
@@ -70,6 +73,35 @@ def train_in_chunks(train_fn, state, arrays: BufferArrays, n_steps: int, key, ch
     return state, last
 
 
+class TrainWhileCollecting:
+    """`collect.collector.Interleave`'s `train` for the experiment loop: the epoch's `total` learner
+    updates spread over its collection of `budget` steps. Each call adds the rows to the agent's
+    buffer and brings the updates done to floor(total * collected / budget); while the buffer holds
+    less than a batch they wait (the paper's loop starts updating once it can sample one), and the
+    last call does what is left, so the epoch trains exactly `total`."""
+
+    def __init__(self, learner, agent, total: int, budget: int, key: jax.Array, batch_size: int,
+                 online_start: int = 0, online_fraction: float = 0.0, chunk: int = 5000):
+        self.learner, self.agent, self.total, self.budget, self.key = learner, agent, total, budget, key
+        self.batch_size, self.online_start, self.online_fraction = batch_size, online_start, online_fraction
+        self.chunk = chunk
+        self.done, self.calls = 0, 0
+        self.metrics: dict = {}  # of the last updates (the epoch line's learner metrics)
+
+    def __call__(self, rows: Transitions, collected: int) -> None:
+        buffer = self.agent.buffer
+        buffer.add(rows, mark_recent=False)  # the refit marks the whole collection recent
+        due = self.total * collected // self.budget - self.done
+        if due <= 0 or (buffer.size < self.batch_size and collected < self.budget):
+            return
+        view = buffer.arrays(recent_start=self.online_start, recent_fraction=self.online_fraction)
+        learner_state, metrics = train_in_chunks(self.learner.train, self.agent.learner_state, view, due,
+                                                 jax.random.fold_in(self.key, self.calls), self.chunk)
+        self.agent.state = dataclasses.replace(self.agent.state, learner_state=learner_state)
+        self.done, self.calls = self.done + due, self.calls + 1
+        self.metrics = metrics or self.metrics
+
+
 def refit(learner, model, state: AgentState, new: Transitions, plan: RefitPlan, state_uncertainty=None,
           progress=None, label: str = "refit") -> tuple[AgentState, dict]:
     """Add `new` to the buffer, train the learner, refit the model; returns the next state and the
@@ -77,7 +109,9 @@ def refit(learner, model, state: AgentState, new: Transitions, plan: RefitPlan, 
     uncertainty of the new states before and after the refit)."""
     progress = progress or NullProgress()
     buffer = state.buffer
-    if len(new):
+    if plan.new_in_buffer:
+        buffer.mark_recent(buffer.size - len(new))
+    elif len(new):
         buffer.add(new, mark_recent=True)
     stats: dict = {"new_transitions": len(new)}
     learner_state, model_state = state.learner_state, state.model_state

@@ -126,6 +126,12 @@ class ReplayBuffer:
             self.recent_start = self.size
         self.size += n
 
+    def mark_recent(self, start: int) -> None:
+        """Rows from `start` on are the newest data (as if one `add` had written them)."""
+        if not 0 <= start <= self.size:
+            raise ValueError(f"Expect `start` in [0, {self.size}], actually: {start}")
+        self.recent_start = start
+
     def transitions(self, start: int = 0, stop: int | None = None) -> Transitions:
         stop = self.size if stop is None else stop
         s = slice(start, stop)

@@ -42,6 +42,8 @@ FIELDS_ADDED_LATER = frozenset({
     ("IQLConfig", "log_std_sigmoid"), ("IQLConfig", "q_target_after_value_step"),
     # issue 47: CQL's reward transform (IQL's two fields)
     ("CQLConfig", "reward_scale"), ("CQLConfig", "reward_shift"),
+    # issue 50: learner updates interleaved with the collection (Table 3's loop)
+    ("ExperimentConfig", "update_every"),
 })
 
 
@@ -96,6 +98,10 @@ class ExperimentConfig:
     # run directory `<learner>-<method>+<variant>` and the report's row, so variants sit beside
     # the preset. The offline phase does not depend on it and stays shared.
     variant: str = ""
+    # Train while collecting: the epoch's Y updates are spread over its X steps, run after every
+    # `update_every` collected steps (the paper's online loop updates after each one). None: all Y
+    # after the collection.
+    update_every: int | None = None
 
     def __post_init__(self):
         get_method(self.method)
@@ -103,8 +109,9 @@ class ExperimentConfig:
                      "model_fit_steps", "model_refit_steps")
         for name in ("epochs", "steps_per_epoch", "eval_episodes", "train_chunk"):
             at_least(self, name, 1)
-        if self.num_samples is not None:
-            at_least(self, "num_samples", 1)
+        for name in ("num_samples", "update_every"):
+            if getattr(self, name) is not None:
+                at_least(self, name, 1)
         in_closed(self, "refit_recent_fraction", 0.0, 1.0)
         in_closed(self, "learner_online_fraction", 0.0, 1.0)
         if self.variant and not VARIANT_PATTERN.fullmatch(self.variant):
@@ -282,7 +289,7 @@ def make_config(task: str, method: str, learner: str | None = None, seed: int = 
         agent=make_agent_config(m, preset.agent_defaults(ldef.stochastic), **(agent_overrides or {})),
         learner_config=ldef.config_cls(**{**family_learner, **dict(m.learner_defaults),
                                           **(learner_overrides or {})}),
-        model_config=mdef.config_cls(**model_params),
+        model_config=mdef.config_cls(**model_params), update_every=p.update_every,
     )
     unknown = set(overrides) - set(fields) - {"num_samples", "dataset_seed", "train_chunk",
                                               "learner_online_fraction", "variant"}

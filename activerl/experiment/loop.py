@@ -40,10 +40,10 @@ import jax
 import numpy as np
 
 from activerl.collect.agent import ActiveAgent
-from activerl.collect.collector import Collector
+from activerl.collect.collector import Collector, Interleave
 from activerl.collect.dataset_actions import DatasetActions
 from activerl.collect.goal_policy import GoalPolicy, GoalPolicyConfig, train_goal_policy
-from activerl.collect.refit import AgentState, RefitPlan, refit, train_in_chunks
+from activerl.collect.refit import AgentState, RefitPlan, TrainWhileCollecting, refit, train_in_chunks
 from activerl.collect.start_clusters import StartClusterConfig, StartClusters, cluster_states
 from activerl.datasets.replay_buffer import ReplayBuffer
 from activerl.datasets.transitions import DataSpec, Transitions
@@ -394,24 +394,35 @@ def run_epoch(r: _Run, agent: ActiveAgent, collector: Collector, epoch: int, env
     agent.reseed(cfg.seed, epoch)
     threshold = agent.fit_threshold()
 
+    if epoch == 1 and r.method.offline_data:  # (before any update, so also before interleaved ones)
+        agent.state = dataclasses.replace(agent.state, learner_state=r.learner.begin_finetune(
+            agent.learner_state, cfg.epochs * cfg.learner_steps_per_epoch))
+    learner_key = _key(cfg.seed, epoch, _LEARNER_TRAIN)
+    trainer = interleave = None
+    if cfg.update_every is not None:  # the epoch's Y updates while collecting, not after
+        trainer = TrainWhileCollecting(r.learner, agent, cfg.learner_steps_per_epoch, cfg.steps_per_epoch,
+                                       learner_key, cfg.learner_config.batch_size, len(r.offline),
+                                       cfg.learner_online_fraction, cfg.train_chunk)
+        interleave = Interleave(cfg.update_every, trainer)
+
     progress.phase(f"epoch {epoch}/{cfg.epochs}: collecting", 1)
     buffer = agent.buffer
     first_id = int(buffer.episode_ids[: buffer.size].max()) + 1 if buffer.size else 0
-    new, records = collector.collect(cfg.steps_per_epoch, first_episode_id=first_id)
+    new, records = collector.collect(cfg.steps_per_epoch, first_episode_id=first_id, interleave=interleave)
     progress.advance(1)
     t_collect = time.time() - t0
 
-    if epoch == 1 and r.method.offline_data:
-        agent.state = dataclasses.replace(agent.state, learner_state=r.learner.begin_finetune(
-            agent.learner_state, cfg.epochs * cfg.learner_steps_per_epoch))
-    plan = RefitPlan(learner_steps=cfg.learner_steps_per_epoch, model_steps=cfg.model_refit_steps,
-                     learner_key=_key(cfg.seed, epoch, _LEARNER_TRAIN),
+    plan = RefitPlan(learner_steps=cfg.learner_steps_per_epoch if trainer is None else 0,
+                     model_steps=cfg.model_refit_steps, learner_key=learner_key,
                      model_key=_key(cfg.seed, epoch, _MODEL_FIT),
                      learner_online_fraction=cfg.learner_online_fraction, online_start=len(r.offline),
-                     model_recent_fraction=cfg.refit_recent_fraction, chunk=cfg.train_chunk)
+                     model_recent_fraction=cfg.refit_recent_fraction, chunk=cfg.train_chunk,
+                     new_in_buffer=trainer is not None)
     agent.state, stats = refit(r.learner, r.model, agent.state, new, plan,
                                state_uncertainty=agent.mean_state_uncertainty, progress=progress,
                                label=f"epoch {epoch}/{cfg.epochs}")
+    if trainer is not None:
+        stats["learner_metrics"] = trainer.metrics
 
     progress.phase(f"epoch {epoch}/{cfg.epochs}: evaluating", 1)
     episodes = evaluate_episodes(r.task, r.learner, agent.learner_state, cfg.eval_episodes,

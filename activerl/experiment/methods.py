@@ -26,9 +26,10 @@ appendix "Online Experiments"): no offline data, no offline phase; the learner (
 and the model start from their random init, and the buffer holds only collected data. The
 candidate initial states of `online-active` still come from the task's rho-hat, which belongs
 to the environment, not to the agent's data. The paper updates after every transition: TD3
-once, ActiveRL 5 times. Here an epoch collects X transitions and then trains
-Y = `updates_per_transition` * X steps, which approximates that loop with the same update
-ratio (the policy is only refreshed every X steps; run with protocol `online`, X = 1000).
+once, ActiveRL 5 times. Here an epoch of X transitions trains Y = `updates_per_transition` * X
+steps; run with protocol `online` (X = 1000), they run while it collects, `updates_per_transition`
+* 50 after every 50 steps (`ExperimentConfig.update_every`), so the policy is refreshed as the
+data comes, near the paper's loop at a 50th of its Python round trips.
 
 `D+*` is our extension of the start ablation: the start is a uniformly random one of the N
 candidates drawn from rho-hat (states of the full dataset), where `A` takes the most uncertain one

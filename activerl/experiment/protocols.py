@@ -7,7 +7,10 @@ interactions is what the method is about. `online` is for the zero-dataset metho
 `online-active`): no offline phase (0 offline steps and model fits), the paper's 300k environment
 steps in epochs of X = 1000, and fewer evaluation episodes, since it evaluates 300 times. Those
 methods set Y themselves from their updates per transition (1 and 5: Y = 1000 and 5000); its Y
-below is for a method that does not (TD3's one update per transition)."""
+below is for a method that does not (TD3's one update per transition). Its learner trains while it
+collects, after every 50 steps: the paper updates after every step, and training only after each
+1,000 left TD3 from scratch near 0 where every-step and every-50 updates learn (RESULTS.md,
+"Maze2d: Table 3's update loop"); 50 keeps the Python round trips per update small."""
 
 from __future__ import annotations
 
@@ -27,6 +30,7 @@ class Protocol:
     learner_steps_per_epoch: types.MappingProxyType | None = None
     steps_per_epoch: int | None = None  # X when it differs from the family's (None: the family's)
     epochs: int | None = None  # E for every task when it differs from the family's (None: the family's)
+    update_every: int | None = None  # train after every this many collected steps (None: after X)
 
 
 PROTOCOLS = {
@@ -47,6 +51,7 @@ PROTOCOLS = {
         model_refit_steps=400,  # the paper is silent; the cpu protocol's 0.4 refits per step
         refit_recent_fraction=0.5, eval_episodes=5,
         learner_steps_per_epoch=types.MappingProxyType({"td3bc": 1000}), steps_per_epoch=1000, epochs=300,
+        update_every=50,
     ),
 }
 

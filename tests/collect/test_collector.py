@@ -1,10 +1,14 @@
+import dataclasses
+
 import gymnasium as gym
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from activerl.collect import ActiveAgent, Collector
+from activerl.collect.collector import Interleave
 from activerl.datasets.replay_buffer import ReplayBuffer
 from tests.collect.fakes import (
     LEARNER_STATE,
@@ -427,3 +431,27 @@ def test_nonpositive_budget_is_rejected():
     agent = make_agent(task, agent_config())
     with pytest.raises(ValueError, match="budget"):
         Collector(task, task.make_env(), agent).collect(0, 0)
+
+
+def test_interleave_hands_each_row_once_and_the_policy_changes_within_the_collection():
+    task = LineTask(horizon=8)
+    agent = make_agent(task, agent_config(start__rule="rho", exploration__rule="policy",
+                                          termination__rule="horizon"))
+    handed, gains = [], [0.5, -0.5, 0.25]
+
+    def train(rows, collected):  # a stand-in learner: each call sets the next gain
+        handed.append((rows, collected))
+        gain = jnp.asarray(gains[len(handed) - 1])
+        agent.state = dataclasses.replace(agent.state, learner_state={"gain": gain})
+
+    t, records = Collector(task, task.make_env(), agent).collect(23, first_episode_id=4,
+                                                                 interleave=Interleave(10, train))
+    assert [c for _, c in handed] == [10, 20, 23]  # every 10 steps, and at the end of the budget
+    for field in ("observations", "actions", "rewards", "terminals", "timeouts", "episode_ids", "sim_states"):
+        joined = np.concatenate([getattr(r, field) for r, _ in handed])
+        assert np.array_equal(joined, getattr(t, field)), field
+    check_flags(t, records)
+    # the actions follow the gain set by the last call before them (the policy pushes with the gain)
+    assert np.allclose(t.actions[:, 0], np.repeat([1.0, 0.5, -0.5], [10, 10, 3]))
+    with pytest.raises(ValueError, match="interleave.every"):
+        Collector(task, task.make_env(), agent).collect(5, 0, interleave=Interleave(0, train))

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from activerl.collect.refit import AgentState, RefitPlan, refit
+from activerl.collect.refit import AgentState, RefitPlan, TrainWhileCollecting, refit
 from activerl.datasets.replay_buffer import ReplayBuffer
 from activerl.datasets.transitions import DataSpec
 from activerl.learners.protocol import get_learner
@@ -96,3 +96,24 @@ def test_chunks_only_split_the_work(chunk):
     learner, model, state, new, _ = fresh_state()
     out, _ = refit(learner, model, state, new, plan(chunk=chunk))
     assert int(out.learner_state.step) == 12
+
+
+def test_training_while_collecting_spreads_the_updates_and_waits_for_a_batch():
+    from activerl.collect.agent import ActiveAgent
+    from activerl.collect.config import AgentConfig
+
+    learner, model, state, new, n_offline = fresh_state()
+    empty = ReplayBuffer(capacity=64, obs_dim=new.obs_dim, act_dim=new.act_dim)  # no offline data
+    agent = ActiveAgent(AgentConfig(), learner, state.learner_state, model, state.model_state, empty, seed=0)
+    trainer = TrainWhileCollecting(learner, agent, total=10, budget=16, key=jax.random.PRNGKey(2),
+                                   batch_size=6, chunk=4)
+    steps = []
+    for start in range(0, 16, 4):  # handed 4 rows at a time, as a collector with every = 4 does
+        trainer(rows(new, start, start + 4), start + 4)
+        steps.append(int(agent.learner_state.step))
+    # floor(10 * collected / 16) in all, none until the buffer holds a batch of 6: 4 rows wait
+    assert steps == [0, 5, 7, 10] and agent.buffer.size == 16 and trainer.calls == 3
+    assert trainer.metrics and all(np.isfinite(v) for v in trainer.metrics.values())
+    # the refit after it adds nothing again: it marks the collection recent and fits the model
+    out, _ = refit(learner, model, agent.state, new, plan(learner_steps=0, new_in_buffer=True))
+    assert out.buffer.size == 16 and out.buffer.recent_start == 0 and int(out.learner_state.step) == 10

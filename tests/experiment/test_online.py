@@ -37,6 +37,7 @@ def test_presets_are_td3_without_offline_statistics_and_keep_the_update_ratio():
         assert cfg.learner_config.bc_weight == 0.0 and cfg.learner_config.normalize_obs is False
         assert cfg.learner_steps_per_epoch == ratio * cfg.steps_per_epoch == ratio * 1000
         assert cfg.epochs * cfg.steps_per_epoch == 300_000  # the paper's budget
+        assert cfg.update_every == 50  # trains while collecting, as the paper's loop does
         assert make_config("maze2d-medium-easy", method, protocol="online",
                            steps_per_epoch=200).learner_steps_per_epoch == ratio * 200
     td3 = make_config("maze2d-medium-easy", "online-td3", protocol="online").agent
@@ -65,7 +66,9 @@ def test_starts_from_scratch_and_spends_the_budget_exactly(online_run):
     assert np.array_equal(buffer.observations[: buffer.size],
                           np.concatenate([t.observations for t in collected]))
     state = get_learner(cfg.learner).load(checkpoint / "learner.msgpack")
+    # the updates ran while collecting (every 50 steps), Y of them an epoch
     assert int(state.step) == cfg.epochs * cfg.learner_steps_per_epoch and int(state.finetune_steps) == 0
+    assert all(m["learner_metrics"] for m in metrics[1:])
     dim = state.spec.obs_dim
     assert state.spec.obs_mean == (0.0,) * dim and state.spec.obs_std == (1.0,) * dim  # identity stats
     for epoch in (1, 2):
