@@ -31,10 +31,10 @@ from activerl.tasks.antmaze_env import MAZE_SCALING, NQ, OBS_DIM, SIM_DIM, AntMa
 from activerl.tasks.antmaze_generator import DATA_HORIZON, GENERATOR_VERSION, check_variant, generate_antmaze
 from activerl.tasks.base import MazeView, ReferenceReturns, Task, seeded
 from activerl.tasks.dataset_store import (
+    ShardGeneratedData,
     check_row_layout,
     checked_num_samples,
     dataset_ids,
-    load_or_generate,
     load_or_subsample,
     write_generated,
 )
@@ -53,7 +53,7 @@ DATASETS = {
 }
 
 
-class AntMazeTask(Task):
+class AntMazeTask(ShardGeneratedData, Task):
     family = "antmaze"
     obs_dim = OBS_DIM
     act_dim = 8
@@ -99,13 +99,9 @@ class AntMazeTask(Task):
                 "behavior_policy": WALKER,
                 "behavior_policy_sha256": read_shipped_info(WALKER)["weights_sha256"]}
 
-    def _generate(self, progress: bool, workers: int) -> Transitions:
-        from activerl.progress import progress_for
-
-        with progress_for(self.name, progress) as p:
-            t, self._summary = generate_antmaze(self.maze, self.variant, self.num_samples, self.seed,
-                                                progress=p, workers=workers, work_dir=self.shard_dir)
-        return t
+    def _run_generator(self, progress, workers: int) -> tuple[Transitions, dict]:
+        return generate_antmaze(self.maze, self.variant, self.num_samples, self.seed, progress=progress,
+                                workers=workers, work_dir=self.shard_dir)
 
     def _write(self, t: Transitions, dataset_id: str, metadata: dict) -> None:
         write_generated(
@@ -119,14 +115,6 @@ class AntMazeTask(Task):
         """`t` if its rows have AntMaze's layout, else a ValueError naming the dataset."""
         return check_row_layout(t, dataset_id, self.data_root, self.name, OBS_DIM, SIM_DIM,
                                 f"antmaze-{self.maze}", "[x, y, qpos[2:15], qvel]", "[qpos, qvel]")
-
-    def full_dataset(self, progress: bool = True, workers: int = 1) -> Transitions:
-        """The generated data (generated on first use by `workers` processes, and written)."""
-        if self._full is None:
-            t = load_or_generate(self.full_dataset_id, self.data_root, self._generator_metadata(), self.name,
-                                 lambda: self._generate(progress, workers), self._write)
-            self._full = self._checked(t, self.full_dataset_id)
-        return self._full
 
     def offline_dataset(self, progress: bool = True) -> Transitions:
         if not self.subsample:

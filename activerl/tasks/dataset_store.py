@@ -125,6 +125,35 @@ def load_or_generate(dataset_id: str, root: Path, metadata: dict, task_name: str
         return t
 
 
+class ShardGeneratedData:
+    """`full_dataset` for a task whose own generator makes its data in shards (antmaze, roundabout,
+    Go1): the stored dataset, or on first use a generation by `workers` processes (a stopped one
+    resumes from its shards), written and kept. The task supplies `full_dataset_id`, `data_root`,
+    `name`, `_generator_metadata()`, `_run_generator(progress, workers) -> (rows, summary)` and
+    `_write(rows, dataset_id, metadata)`; `_checked` may refuse rows of the wrong layout."""
+
+    _full: Transitions | None = None
+    _summary: dict | None = None  # the last generation's outcome tally, stored beside its data
+
+    def _checked(self, t: Transitions, dataset_id: str) -> Transitions:
+        return t
+
+    def _generate(self, progress: bool, workers: int) -> Transitions:
+        from activerl.progress import progress_for
+
+        with progress_for(self.name, progress) as p:
+            t, self._summary = self._run_generator(p, workers)
+        return t
+
+    def full_dataset(self, progress: bool = True, workers: int = 1) -> Transitions:
+        """The generated data (generated on first use by `workers` processes, and written)."""
+        if self._full is None:
+            t = load_or_generate(self.full_dataset_id, self.data_root, self._generator_metadata(), self.name,
+                                 lambda: self._generate(progress, workers), self._write)
+            self._full = self._checked(t, self.full_dataset_id)
+        return self._full
+
+
 def load_or_subsample(dataset_id: str, root: Path, metadata: dict, task_name: str, full_dataset_id: str,
                       full: Callable[[], Transitions], fraction: float, seed: int,
                       write: Callable[[Transitions, str, dict], None]) -> Transitions:

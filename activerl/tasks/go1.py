@@ -48,10 +48,10 @@ from activerl.datasets import minari_io
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.base import ReferenceReturns, Task, seeded
 from activerl.tasks.dataset_store import (
+    ShardGeneratedData,
     check_row_layout,
     checked_num_samples,
     dataset_ids,
-    load_or_generate,
     write_generated,
 )
 from activerl.tasks.go1_env import (
@@ -82,7 +82,7 @@ DATASET_NAME = "go1-flat"  # the shared dataset's id stem (activerl.tasks.regist
 REFERENCE_TERRAIN = DATA_TERRAIN  # the references are measured on flat ground
 
 
-class Go1Task(Task):
+class Go1Task(ShardGeneratedData, Task):
     family = "go1"
     horizon = HORIZON
     obs_dim = OBS_DIM
@@ -134,13 +134,9 @@ class Go1Task(Task):
                 "speed_range": list(SPEED_RANGE), "noise_range": list(NOISE_RANGE),
                 "num_samples": self.num_samples, "seed": self.seed, "sim_dim": SIM_DIM}
 
-    def _generate(self, progress: bool, workers: int) -> Transitions:
-        from activerl.progress import progress_for
-
-        with progress_for(self.name, progress) as p:
-            t, self._summary = generate_go1(self.num_samples, self.seed, progress=p, workers=workers,
-                                            work_dir=self.shard_dir)
-        return t
+    def _run_generator(self, progress, workers: int) -> tuple[Transitions, dict]:
+        return generate_go1(self.num_samples, self.seed, progress=progress, workers=workers,
+                            work_dir=self.shard_dir)
 
     def _write(self, t: Transitions, dataset_id: str, metadata: dict) -> None:
         # the data's env, whichever task made it
@@ -166,14 +162,6 @@ class Go1Task(Task):
                              f"{t.sim_states[row, col]} at index {col} ({part}), {bad.size} rows in all are "
                              f"not finite; regenerate it (`activerl data make {self.name} --force`)")
         return t
-
-    def full_dataset(self, progress: bool = True, workers: int = 1) -> Transitions:
-        """The flat-ground trot data (generated on first use by `workers` processes, and written)."""
-        if self._full is None:
-            t = load_or_generate(self.full_dataset_id, self.data_root, self._generator_metadata(), self.name,
-                                 lambda: self._generate(progress, workers), self._write)
-            self._full = self._checked(t, self.full_dataset_id)
-        return self._full
 
     def offline_dataset(self, progress: bool = True) -> Transitions:
         return self.full_dataset(progress)

@@ -31,7 +31,7 @@ import numpy as np
 from activerl.datasets import minari_io
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.base import ReferenceReturns, Task, seeded
-from activerl.tasks.dataset_store import checked_num_samples, dataset_ids, load_or_generate, write_generated
+from activerl.tasks.dataset_store import ShardGeneratedData, checked_num_samples, dataset_ids, write_generated
 from activerl.tasks.roundabout_env import (
     EGO_FEATURES,
     EXITS,
@@ -50,7 +50,7 @@ CANDIDATE_DRAWS = 8  # traffic draws per ring point in rho-hat
 ENV_KWARGS = {"traffic": True, "start_noise": True}  # the task's MDP (also its Gymnasium spec)
 
 
-class RoundaboutTask(Task):
+class RoundaboutTask(ShardGeneratedData, Task):
     name = "roundabout"
     family = "roundabout"
     obs_dim = OBS_DIM
@@ -90,13 +90,9 @@ class RoundaboutTask(Task):
         resumes from them): beside the dataset store, one directory per seed and size."""
         return self.data_root / ".work" / f"roundabout-shards-{self.seed}-{self.num_samples}"
 
-    def _generate(self, progress: bool, workers: int) -> Transitions:
-        from activerl.progress import progress_for
-
-        with progress_for(self.name, progress) as p:
-            t, self._summary = generate_roundabout(self.num_samples, self.seed, DATA_EXITS, ENV_KWARGS,
-                                                   progress=p, workers=workers, work_dir=self.shard_dir)
-        return t
+    def _run_generator(self, progress, workers: int) -> tuple[Transitions, dict]:
+        return generate_roundabout(self.num_samples, self.seed, DATA_EXITS, ENV_KWARGS, progress=progress,
+                                   workers=workers, work_dir=self.shard_dir)
 
     def _write(self, t: Transitions, dataset_id: str, metadata: dict) -> None:
         write_generated(
@@ -105,14 +101,6 @@ class RoundaboutTask(Task):
             f"exits, alternating, in IDM traffic on highway-env ({len(t)} transitions; infos/qpos + "
             f"infos/qvel = the scene, activerl.tasks.roundabout_state)",
             self.reference_returns_or_none(), self._summary, self.shard_dir)
-
-    def full_dataset(self, progress: bool = True, workers: int = 1) -> Transitions:
-        """The generated expert data (generated on first use, by `workers` processes, and written;
-        a generation that was stopped resumes from its shards in `shard_dir`)."""
-        if self._full is None:
-            self._full = load_or_generate(self.full_dataset_id, self.data_root, self._generator_metadata(),
-                                          self.name, lambda: self._generate(progress, workers), self._write)
-        return self._full
 
     def offline_dataset(self, progress: bool = True) -> Transitions:
         return self.full_dataset(progress)
