@@ -4,16 +4,16 @@
     python benchmarks/online_update_interleave.py --task maze2d-medium --steps 50000 --seeds 0 1
 
 The paper's online runs update after every transition (TD3 once per step). A `lax.scan` of many
-updates costs less than a Python round trip per update, so our loop trains in blocks: first
-Y = 1 update per collected step after each X = 1,000 (the `online` protocol's first stand-in),
-now every 50 steps while collecting (`ExperimentConfig.update_every`, the protocol's since this
-check: `--ways blocks --block 50`). Both ways run here on the same task, seed and budget, one after the other: the same
-`online-td3` learner config (TD3+BC with bc_weight 0, no observation standardisation, its
-Gaussian exploration noise), no warm-up, a buffer that starts empty, `--steps` environment steps
-and as many updates (none until the buffer holds a batch). "paper" updates after each step;
-"blocks" collects `--block` steps, then runs that many updates. Every `--eval-every` steps each is
-scored on `--eval-episodes` episodes from rho (our scale). Printed: one line per evaluation, and
-the mean of each way's last evaluations.
+updates costs less than a Python round trip per update, so our loop trains in blocks: first Y = 1
+update per collected step after each X = 1,000 (the `online` protocol's first stand-in), now every
+50 steps while collecting (`ExperimentConfig.update_every`, the protocol's since this check: `--ways
+blocks --block 50`). Both ways run here on the same task, seed and budget, one after the other: the
+same `online-td3` learner config (TD3+BC with bc_weight 0, no observation standardisation, its
+Gaussian exploration noise), no warm-up, a buffer that starts empty, `--steps` environment steps and
+as many updates (none until the buffer holds a batch). "paper" updates after each step; "blocks"
+collects `--block` steps, then runs that many updates. Every `--eval-every` steps each is scored on
+`--eval-episodes` episodes from rho (our scale). Printed: one line per evaluation, and the mean of
+each way's last evaluations.
 """
 
 from __future__ import annotations
