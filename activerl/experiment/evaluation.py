@@ -31,13 +31,17 @@ class Episodes:
     returns: np.ndarray  # [N] undiscounted returns
     reached_goal: np.ndarray | None  # [N] bool: success at some step (None: the env reports none)
     ended_at_goal: np.ndarray | None  # [N] bool: success at the last step
+    # [N] per `Task.episode_fields` name: its `info` value at each episode's last step
+    last_info: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
-    def goal_summary(self) -> dict:
-        """The fractions of episodes that reached the goal and ended there ({} without one)."""
+    def outcome_summary(self) -> dict:
+        """The fractions of episodes that reached the goal and ended there ({} without one), and
+        the mean of each `last_info` field as `eval_<name>`."""
+        out = {f"eval_{k}": float(np.mean(v)) for k, v in self.last_info.items()}
         if self.reached_goal is None:
-            return {}
+            return out
         return {"goal_reached_fraction": float(self.reached_goal.mean()),
-                "goal_ended_fraction": float(self.ended_at_goal.mean())}
+                "goal_ended_fraction": float(self.ended_at_goal.mean()), **out}
 
 
 def reset_seed(seed: int, episode: int) -> int:
@@ -61,6 +65,7 @@ def evaluate_episodes(task: Task, learner: LearnerDef, state, n_episodes: int, s
     alive = np.ones(n_episodes, bool)
     reached, success = np.zeros(n_episodes, bool), np.zeros(n_episodes, bool)
     reports_success = False
+    last_info = {k: np.full(n_episodes, np.nan) for k in task.episode_fields}
     for t in range(task.horizon):
         actions = np.asarray(policy(state, obs.astype(np.float32)))
         if not np.all(np.isfinite(actions)):
@@ -78,10 +83,15 @@ def evaluate_episodes(task: Task, learner: LearnerDef, state, n_episodes: int, s
                 reached[i] |= success[i]
             if terminated or truncated:
                 alive[i] = False
+                for k in last_info:
+                    if k not in info:
+                        raise KeyError(f"{task.name}: the last step's info has no {k!r} "
+                                       f"(Task.episode_fields); it has {sorted(info)}")
+                    last_info[k][i] = float(info[k])
         if not alive.any():
             break
     for env in envs:
         env.close()
     if not reports_success:
-        return Episodes(returns, None, None)
-    return Episodes(returns, reached, success)
+        return Episodes(returns, None, None, last_info)
+    return Episodes(returns, reached, success, last_info)

@@ -84,7 +84,7 @@ def _scores(task, episodes: Episodes) -> dict:
     if task.d4rl_reference_returns is not None:
         d4rl = task.normalized_score(returns, reference="d4rl")
         out.update(score_d4rl_mean=float(d4rl.mean()), score_d4rl_std=float(d4rl.std()))
-    return {**out, **episodes.goal_summary()}
+    return {**out, **episodes.outcome_summary()}
 
 
 def _spec_for(task, offline: Transitions) -> DataSpec:

@@ -18,6 +18,7 @@ from activerl.report.stats import curve_from_runs
 from activerl.report.tables import (
     ablation_tables,
     collection_table,
+    episode_table,
     epoch_table,
     goal_table,
     improvement_table,
@@ -78,6 +79,9 @@ def build_report(runs_dir: Path, out: Path | None = None, evolution_epochs=(1, 4
                 goals = goal_table(have[task])
                 if goals:
                     md += [f"### {task}: goal outcome of the last evaluation", "", goals, ""]
+                episodes = episode_table(have[task])
+                if episodes:
+                    md += [f"### {task}: how the last evaluation's episodes ended", "", episodes, ""]
                 collected = collection_table(have[task])
                 if collected:
                     md += [f"### {task}: what the collected data held", "", collected, ""]

@@ -80,6 +80,29 @@ def goal_table(by_label: dict) -> str:
     return "\n".join([*_head(header), *rows])
 
 
+# How episode_table names the `eval_<name>` fields that tasks record (Task.episode_fields): a
+# column title and the scale of its numbers (a share becomes a percentage).
+EPISODE_COLUMNS = {"eval_fell": ("fell (% of episodes)", 100.0),
+                   "eval_distance": ("distance from the spawn (m)", 1.0)}
+
+
+def episode_table(by_label: dict) -> str:
+    """Per method, over the seeds whose last evaluation recorded them: the task's episode fields
+    (`eval_<name>`, e.g. Go1's fall rate and distance walked), mean ± std. '' when none did."""
+    names = sorted({k for runs in by_label.values() for r in runs for k in r.metrics[-1]
+                    if k.startswith("eval_")})
+    if not names:
+        return ""
+    rows = []
+    for label in _in_method_order(by_label):
+        last = [r.metrics[-1] for r in by_label[label] if all(k in r.metrics[-1] for k in names)]
+        if last:
+            cells = [_ms(EPISODE_COLUMNS.get(k, (k, 1.0))[1] * np.array([m[k] for m in last])) for k in names]
+            rows.append(f"| {label} | {len(last)} | " + " | ".join(cells) + " |")
+    header = ["method", "seeds", *(EPISODE_COLUMNS.get(k, (k, 1.0))[0] for k in names)]
+    return "\n".join([*_head(header), *rows])
+
+
 # The columns of collection_table, in _collection_summary's order, with their decimals (reward
 # per step needs two: it is about 1 on the locomotion tasks).
 _COLLECTION_COLUMNS = (("trajectories / epoch", 1), ("mean length", 1), ("with reward (%)", 1),

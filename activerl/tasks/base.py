@@ -83,6 +83,9 @@ class Task(abc.ABC):
     start_features: int | None = None
     # `full_dataset(workers=n)` generates in n processes (`activerl data make --workers`)
     parallel_generation: bool = False
+    # Numeric `info` entries of an episode's last step that each evaluation averages over its
+    # episodes into `eval_<name>` (Go1: the share that fell, the distance walked)
+    episode_fields: tuple[str, ...] = ()
 
     @abc.abstractmethod
     def make_env(self, seed: int | None = None) -> ResettableEnv:

@@ -89,6 +89,7 @@ class Go1Task(ShardGeneratedData, Task):
     act_dim = NU
     sim_dim = SIM_DIM
     parallel_generation = True
+    episode_fields = ("fell", "distance")  # the table's fall rate and metres from the spawn
 
     def __init__(self, terrain: str, num_samples: int | None = None, seed: int = 0,
                  data_root: str | Path | None = None):

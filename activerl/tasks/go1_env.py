@@ -356,6 +356,7 @@ class Go1TerrainEnv(ResettableEnv):
         self._contacts = s[STATE_SLICES["contacts"]].copy()
         d.ctrl[:] = self.home + ACTION_SCALE * self._action
         self._t = 0
+        self._start_xy = s[STATE_SLICES["qpos"]][:2].copy()  # for the distance `step` reports
         self.reward_terms = {}
         return self._obs(), {}
 
@@ -429,8 +430,11 @@ class Go1TerrainEnv(ResettableEnv):
         self._action = a
         x, y = d.qpos[0], d.qpos[1]
         off = not (self._extent[0] < x < self._extent[1] and self._extent[0] < y < self._extent[1])
-        terminated = bool(trunk @ trunk > CONTACT_FORCE ** 2) or off
-        return obs, reward, terminated, self._t >= self.horizon, {}
+        fell = bool(trunk @ trunk > CONTACT_FORCE ** 2)
+        terminated = fell or off
+        # what the evaluation records of an episode's last step (Task.episode_fields)
+        info = {"fell": fell, "distance": math.hypot(x - self._start_xy[0], y - self._start_xy[1])}
+        return obs, reward, terminated, self._t >= self.horizon, info
 
     def env_spec(self) -> gym.envs.registration.EnvSpec:
         """How Minari (and `gym.make`) rebuilds this env."""

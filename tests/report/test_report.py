@@ -10,7 +10,14 @@ from activerl.report import aggregates
 from activerl.report.build import build_report, machines_line
 from activerl.report.runs import find_runs, group_runs
 from activerl.report.stats import Curve, curve_from_runs, fewer_interactions, iqm, iqm_with_ci, steps_to_reach
-from activerl.report.tables import ablation_tables, collection_table, epoch_table, goal_table, task_table
+from activerl.report.tables import (
+    ablation_tables,
+    collection_table,
+    episode_table,
+    epoch_table,
+    goal_table,
+    task_table,
+)
 
 
 @pytest.fixture(autouse=True)
@@ -306,3 +313,20 @@ def test_curve_labels_pick_the_figures_rows_and_leave_the_tables_whole(tmp_path,
     assert sorted(drawn[0]["maze2d-large-hard"]) == ["active", "finetune", "offline", "rnd"]
     with pytest.raises(ValueError, match=r"'restricted'.*labels: active, finetune, offline, rnd"):
         build.build_report(tmp_path, curve_labels=("restricted",))
+
+
+def test_episode_table_shows_the_fields_a_task_records(tmp_path):
+    task = "go1-hard"
+    for seed, (fell, distance) in enumerate([(0.25, 3.0), (0.75, 1.0)]):
+        d = write_run(tmp_path, task, "active", seed, [10.0, 20.0], learner="bppo")
+        lines = [json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()]
+        lines[-1].update(eval_fell=fell, eval_distance=distance)
+        (d / "metrics.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+    write_run(tmp_path, task, "finetune", 0, [10.0, 15.0], learner="bppo")  # recorded none: no row
+    by_label = group_runs(find_runs(tmp_path))[task]
+    table = episode_table(by_label)
+    assert "distance from the spawn (m)" in table and "fell (% of episodes)" in table
+    rows = [line for line in table.splitlines() if line.startswith("| bppo-")]
+    assert rows == ["| bppo-active | 2 | 2.0 ± 1.0 | 50.0 ± 25.0 |"]  # columns sorted: distance, fell
+    assert episode_table({"bppo-finetune": by_label["bppo-finetune"]}) == ""
+    assert "how the last evaluation's episodes ended" in build_report(tmp_path).read_text()
