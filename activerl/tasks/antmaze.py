@@ -59,6 +59,9 @@ class AntMazeTask(ShardGeneratedData, Task):
     act_dim = 8
     sim_dim = SIM_DIM
     parallel_generation = True
+    # a run's summary keeps each trajectory's start as the torso's (x, y): the report draws no more,
+    # and the whole 29 values of an active run's ~1,300 starts alone would be 150 KB
+    start_features = 2
 
     def __init__(self, dataset: str, subsample: bool = False, num_samples: int | None = None, seed: int = 0,
                  data_root: str | Path | None = None):
