@@ -113,7 +113,8 @@ def dataset_evolution_figure(task, offline_xy: np.ndarray, epochs: list[Position
     """Rows = the epochs in `show` (1-based). Columns: the agent's data before that epoch
     (offline + collected so far), the uncertainty map its agent used (the model after the
     previous epoch; grids[e - 1]), the trajectories collected that epoch, and everything
-    collected up to and including it."""
+    collected up to and including it. Without any grid among them (a task whose uncertainty
+    is not a function of the position alone: antmaze) the map's column is left out."""
     view = maze_view_of(task)
     wanted = show
     show = [e for e in show if 1 <= e <= len(epochs)]
@@ -121,23 +122,27 @@ def dataset_evolution_figure(task, offline_xy: np.ndarray, epochs: list[Position
         raise ValueError(f"no epoch of {wanted} exists; the run has {len(epochs)} epochs")
     epochs = _in_layout(view, epochs)
     offline_xy = view.layout_xy(offline_xy)
-    fig, axes = plt.subplots(len(show), 4, figsize=(16, 4 * len(show)), squeeze=False)
-    for row, e in zip(axes, show, strict=True):
+    shown_grids = [grids[e - 1] if e - 1 < len(grids) else None for e in show]
+    with_map = any(g is not None for g in shown_grids)
+    columns = 4 if with_map else 3
+    fig, axes = plt.subplots(len(show), columns, figsize=(4 * columns, 4 * len(show)), squeeze=False)
+    for row, e, grid in zip(axes, show, shown_grids, strict=True):
         before = [p.xy for p in epochs[: e - 1]]
         data = np.concatenate([offline_xy, *before]) if before else offline_xy
         _base(row[0], view, data, max_points)
         row[0].set_title(f"epoch {e}: the agent's data", fontsize=10)
-        _base(row[1], view, None, max_points)
-        grid = grids[e - 1] if e - 1 < len(grids) else None
-        if grid is not None:
-            _draw_grid(row[1], view, *grid)
-        row[1].set_title(f"epoch {e}: state uncertainty (log)" if grid is not None
-                         else f"epoch {e}: no uncertainty grid kept", fontsize=10)
-        _base(row[2], view, None, max_points)
-        draw_collected(row[2], [epochs[e - 1]], cmap="autumn")
-        row[2].set_title(f"epoch {e}: collected ({epochs[e - 1].steps} steps)", fontsize=10)
-        _base(row[3], view, None, max_points)
-        draw_collected(row[3], epochs[:e], starts=False)
-        row[3].set_title(f"epochs 1-{e}: all collected", fontsize=10)
+        if with_map:
+            _base(row[1], view, None, max_points)
+            if grid is not None:
+                _draw_grid(row[1], view, *grid)
+            row[1].set_title(f"epoch {e}: state uncertainty (log)" if grid is not None
+                             else f"epoch {e}: no uncertainty grid kept", fontsize=10)
+        this, upto = row[columns - 2], row[columns - 1]
+        _base(this, view, None, max_points)
+        draw_collected(this, [epochs[e - 1]], cmap="autumn")
+        this.set_title(f"epoch {e}: collected ({epochs[e - 1].steps} steps)", fontsize=10)
+        _base(upto, view, None, max_points)
+        draw_collected(upto, epochs[:e], starts=False)
+        upto.set_title(f"epochs 1-{e}: all collected", fontsize=10)
     fig.suptitle(title, fontsize=12)
     save_figure(fig, path)
