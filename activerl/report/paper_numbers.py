@@ -20,6 +20,19 @@ TABLE1 = {
                          "fewer": 37.5},
     "walker2d-medium-30": {"bc": 73.1, "offline": 83.6, "finetune": 84.9, "rnd": 85.2, "active": 88.5,
                            "fewer": None},
+    # antmaze: IQL for the offline and fine-tuning phases (100 x success)
+    "antmaze-umaze-30": {"bc": 62.0, "offline": 86.7, "finetune": 86.1, "rnd": 81.5, "active": 88.1,
+                         "fewer": 37.5, "learner": "iql"},
+    "antmaze-umaze-diverse-30": {"bc": 54.0, "offline": 56.0, "finetune": 43.9, "rnd": 39.2, "active": 71.6,
+                                 "fewer": 50.0, "learner": "iql"},
+    "antmaze-medium-play-30": {"bc": 0.0, "offline": 59.0, "finetune": 68.9, "rnd": 56.8, "active": 73.1,
+                               "fewer": 37.5, "learner": "iql"},
+    "antmaze-medium-diverse-30": {"bc": 1.3, "offline": 62.3, "finetune": 68.5, "rnd": 62.1, "active": 73.8,
+                                  "fewer": 25.0, "learner": "iql"},
+    "antmaze-large-play-30": {"bc": 0.0, "offline": 10.3, "finetune": 19.9, "rnd": 14.0, "active": 22.8,
+                              "fewer": 25.0, "learner": "iql"},
+    "antmaze-large-diverse-30": {"bc": 0.0, "offline": 9.0, "finetune": 19.8, "rnd": 9.9, "active": 22.9,
+                                 "fewer": 37.5, "learner": "iql"},
 }
 
 # Table 2: ablations (start I/A x exploration R/P/U).
@@ -37,11 +50,14 @@ METRICS = {
 
 
 def paper_value(task: str, label: str) -> float | None:
-    """The paper's number for a run label of ours (td3bc methods; `bc-offline` is BC)."""
+    """The paper's number for a run label of ours (`bc-offline` is BC; the others are the methods
+    of the paper's learner for the task: TD3+BC's unprefixed labels, else `<learner>-<method>`)."""
+    row = TABLE1.get(task, {})
     if label == "bc-offline":
-        return TABLE1.get(task, {}).get("bc")
-    if label in ("active", "finetune", "rnd", "offline"):
-        return TABLE1.get(task, {}).get(label)
+        return row.get("bc")
+    prefix = f"{row['learner']}-" if "learner" in row else ""
+    if label.startswith(prefix) and label.removeprefix(prefix) in ("active", "finetune", "rnd", "offline"):
+        return row.get(label.removeprefix(prefix))
     if label in ABLATIONS.get(task, {}):
         return ABLATIONS[task][label]
     if label.startswith("active-"):

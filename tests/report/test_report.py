@@ -330,3 +330,13 @@ def test_episode_table_shows_the_fields_a_task_records(tmp_path):
     assert rows == ["| bppo-active | 2 | 2.0 ± 1.0 | 50.0 ± 25.0 |"]  # columns sorted: distance, fell
     assert episode_table({"bppo-finetune": by_label["bppo-finetune"]}) == ""
     assert "how the last evaluation's episodes ended" in build_report(tmp_path).read_text()
+
+
+def test_the_paper_column_names_the_papers_learner_for_each_task():
+    from activerl.report.paper_numbers import paper_value
+
+    assert paper_value("maze2d-large-easy", "active") == 197.3  # TD3+BC: the unprefixed labels
+    assert paper_value("maze2d-large-easy", "iql-active") is None  # the paper ran no IQL there
+    assert paper_value("antmaze-umaze-30", "iql-finetune") == 86.1  # antmaze: IQL
+    assert paper_value("antmaze-umaze-30", "finetune") is None
+    assert paper_value("antmaze-large-diverse-30", "bc-offline") == 0.0
