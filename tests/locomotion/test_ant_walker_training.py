@@ -13,7 +13,7 @@ from activerl.behavior.ant_walker import walker_metrics
 from activerl.behavior.training import ANT_WALKER_STEPS, BehaviorTrainer, BehaviorTrainingConfig
 from activerl.learners import sac
 
-from ..learners.contract import leaves_equal
+from .resume import run_straight_and_resumed
 
 
 def _cfg(**overrides):
@@ -37,20 +37,7 @@ def test_defaults_are_a_step_budget_without_a_target():
 
 
 def test_resume_equals_uninterrupted(tmp_path):
-    cfg = _cfg()
-    straight = BehaviorTrainer(cfg, tmp_path / "a", print_fn=lambda s: None)
-    straight.run(stop_at_step=300)
-    first = BehaviorTrainer(cfg, tmp_path / "b", print_fn=lambda s: None)
-    first.run(stop_at_step=150)
-    resumed = BehaviorTrainer(cfg, tmp_path / "b", resume=True, print_fn=lambda s: None)
-    assert resumed.driver["step"] == first.driver["step"] > 150
-    resumed.run(stop_at_step=300)
-    assert resumed.driver["step"] == straight.driver["step"]
-    assert int(resumed.state.step) == int(straight.state.step) > 0
-    assert leaves_equal(resumed.state, straight.state), "resuming changed the SAC state"
-    np.testing.assert_array_equal(resumed.buffer.observations[: resumed.buffer.size],
-                                  straight.buffer.observations[: straight.buffer.size])
-    a, b = _log(tmp_path / "a"), _log(tmp_path / "b")
+    _, (a, b) = run_straight_and_resumed(_cfg(), tmp_path)
     assert [x["step"] for x in a] == [x["step"] for x in b] == [100, 200, 300]
     assert [x["eval_return_mean"] for x in a] == [x["eval_return_mean"] for x in b]
     # The walking ant's measures are logged with each evaluation.

@@ -9,7 +9,7 @@ import numpy as np
 from activerl.behavior.training import BehaviorTrainer, BehaviorTrainingConfig
 from activerl.learners import sac
 
-from ..learners.contract import leaves_equal
+from .resume import run_straight_and_resumed
 
 
 def _cfg(**overrides):
@@ -19,21 +19,7 @@ def _cfg(**overrides):
 
 
 def test_resume_equals_uninterrupted(tmp_path):
-    cfg = _cfg(target_return=1e9)
-    straight = BehaviorTrainer(cfg, tmp_path / "a", print_fn=lambda s: None)
-    straight.run(stop_at_step=300)
-    first = BehaviorTrainer(cfg, tmp_path / "b", print_fn=lambda s: None)
-    first.run(stop_at_step=150)
-    resumed = BehaviorTrainer(cfg, tmp_path / "b", resume=True, print_fn=lambda s: None)
-    assert resumed.driver["step"] == first.driver["step"] > 150
-    resumed.run(stop_at_step=300)
-    assert resumed.driver["step"] == straight.driver["step"]
-    assert int(resumed.state.step) == int(straight.state.step) > 0
-    assert leaves_equal(resumed.state, straight.state), "resuming changed the SAC state"
-    np.testing.assert_array_equal(resumed.buffer.actions[: resumed.buffer.size],
-                                  straight.buffer.actions[: straight.buffer.size])
-    log_a = [json.loads(x) for x in (tmp_path / "a" / "log.jsonl").read_text().splitlines()]
-    log_b = [json.loads(x) for x in (tmp_path / "b" / "log.jsonl").read_text().splitlines()]
+    (straight, first, resumed), (log_a, log_b) = run_straight_and_resumed(_cfg(target_return=1e9), tmp_path)
     assert [x["eval_return_mean"] for x in log_a] == [x["eval_return_mean"] for x in log_b]
     assert [x["step"] for x in log_a] == [100, 200, 300][: len(log_a)] and len(log_a) >= 2
     # Each start records its XLA flags: a run resumed under other flags can be told apart.
