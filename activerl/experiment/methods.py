@@ -28,8 +28,8 @@ candidate initial states of `online-active` still come from the task's rho-hat, 
 to the environment, not to the agent's data. The paper updates after every transition: TD3
 once, ActiveRL 5 times. Here an epoch of X transitions trains Y = `updates_per_transition` * X
 steps; run with protocol `online` (X = 1000), they run while it collects, `updates_per_transition`
-* 50 after every 50 steps (`ExperimentConfig.update_every`), so the policy is refreshed as the
-data comes, near the paper's loop at a 50th of its Python round trips.
+* 50 after every 50 steps (`ExperimentConfig.update_every`): the policy is refreshed every 50
+steps rather than after each, for a 50th of the paper's loop's Python round trips.
 
 `D+*` is our extension of the start ablation: the start is a uniformly random one of the N
 candidates drawn from rho-hat (states of the full dataset), where `A` takes the most uncertain one

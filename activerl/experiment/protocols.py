@@ -9,8 +9,9 @@ steps in epochs of X = 1000, and fewer evaluation episodes, since it evaluates 3
 methods set Y themselves from their updates per transition (1 and 5: Y = 1000 and 5000); its Y
 below is for a method that does not (TD3's one update per transition). Its learner trains while it
 collects, after every 50 steps: the paper updates after every step, and training only after each
-1,000 left TD3 from scratch near 0 where every-step and every-50 updates learn (RESULTS.md,
-"Maze2d: Table 3's update loop"); 50 keeps the Python round trips per update small."""
+1,000 left TD3 from scratch near 0 on two seeds where every-step updates learned on both (every 50
+on one of them: RESULTS.md, "Maze2d: Table 3's update loop"); 50 keeps the Python round trips per
+update small."""
 
 from __future__ import annotations
 

@@ -22,18 +22,22 @@ TABLE1 = {
                            "fewer": None},
     # antmaze: IQL for the offline and fine-tuning phases (100 x success)
     "antmaze-umaze-30": {"bc": 62.0, "offline": 86.7, "finetune": 86.1, "rnd": 81.5, "active": 88.1,
-                         "fewer": 37.5, "learner": "iql"},
+                         "fewer": 37.5},
     "antmaze-umaze-diverse-30": {"bc": 54.0, "offline": 56.0, "finetune": 43.9, "rnd": 39.2, "active": 71.6,
-                                 "fewer": 50.0, "learner": "iql"},
+                                 "fewer": 50.0},
     "antmaze-medium-play-30": {"bc": 0.0, "offline": 59.0, "finetune": 68.9, "rnd": 56.8, "active": 73.1,
-                               "fewer": 37.5, "learner": "iql"},
+                               "fewer": 37.5},
     "antmaze-medium-diverse-30": {"bc": 1.3, "offline": 62.3, "finetune": 68.5, "rnd": 62.1, "active": 73.8,
-                                  "fewer": 25.0, "learner": "iql"},
+                                  "fewer": 25.0},
     "antmaze-large-play-30": {"bc": 0.0, "offline": 10.3, "finetune": 19.9, "rnd": 14.0, "active": 22.8,
-                              "fewer": 25.0, "learner": "iql"},
+                              "fewer": 25.0},
     "antmaze-large-diverse-30": {"bc": 0.0, "offline": 9.0, "finetune": 19.8, "rnd": 9.9, "active": 22.9,
-                                 "fewer": 37.5, "learner": "iql"},
+                                 "fewer": 37.5},
 }
+
+# The learner of Table 1's offline and fine-tuning columns where it is not TD3+BC: our rows for
+# those tasks are labelled `<learner>-<method>`.
+TABLE1_LEARNER = {task: "iql" for task in TABLE1 if task.startswith("antmaze-")}
 
 # Table 2: ablations (start I/A x exploration R/P/U).
 ABLATIONS = {
@@ -55,7 +59,7 @@ def paper_value(task: str, label: str) -> float | None:
     row = TABLE1.get(task, {})
     if label == "bc-offline":
         return row.get("bc")
-    prefix = f"{row['learner']}-" if "learner" in row else ""
+    prefix = f"{TABLE1_LEARNER[task]}-" if task in TABLE1_LEARNER else ""
     if label.startswith(prefix) and label.removeprefix(prefix) in ("active", "finetune", "rnd", "offline"):
         return row.get(label.removeprefix(prefix))
     if label in ABLATIONS.get(task, {}):

@@ -93,14 +93,15 @@ def episode_table(by_label: dict) -> str:
                     if k.startswith("eval_")})
     if not names:
         return ""
+    columns = [EPISODE_COLUMNS.get(k, (k, 1.0)) for k in names]  # (title, scale)
     rows = []
     for label in _in_method_order(by_label):
         last = [r.metrics[-1] for r in by_label[label] if all(k in r.metrics[-1] for k in names)]
         if last:
-            cells = [_ms(EPISODE_COLUMNS.get(k, (k, 1.0))[1] * np.array([m[k] for m in last])) for k in names]
+            cells = [_ms(scale * np.array([m[k] for m in last]))
+                     for k, (_, scale) in zip(names, columns, strict=True)]
             rows.append(f"| {label} | {len(last)} | " + " | ".join(cells) + " |")
-    header = ["method", "seeds", *(EPISODE_COLUMNS.get(k, (k, 1.0))[0] for k in names)]
-    return "\n".join([*_head(header), *rows])
+    return "\n".join([*_head(["method", "seeds", *(title for title, _ in columns)]), *rows])
 
 
 # The columns of collection_table, in _collection_summary's order, with their decimals (reward

@@ -79,9 +79,7 @@ class AntMazeTask(ShardGeneratedData, Task):
         self.full_dataset_id, self.dataset_id = dataset_ids(
             dataset, self.num_samples, DATASET_SIZE, self.seed, "30" if self.subsample else None)
         self._data_root = None if data_root is None else Path(data_root)
-        self._full: Transitions | None = None
         self._offline: Transitions | None = None
-        self._summary: dict | None = None
 
     # --- environment ---
     def make_env(self, seed: int | None = None) -> AntMazeEnv:

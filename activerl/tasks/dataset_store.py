@@ -132,6 +132,7 @@ class ShardGeneratedData:
     `name`, `_generator_metadata()`, `_run_generator(progress, workers) -> (rows, summary)` and
     `_write(rows, dataset_id, metadata)`; `_checked` may refuse rows of the wrong layout."""
 
+    # per instance once set (a task instance keeps its loaded data)
     _full: Transitions | None = None
     _summary: dict | None = None  # the last generation's outcome tally, stored beside its data
 

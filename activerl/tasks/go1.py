@@ -103,8 +103,6 @@ class Go1Task(ShardGeneratedData, Task):
         self.full_dataset_id, self.dataset_id = dataset_ids(DATASET_NAME, self.num_samples, DATASET_SIZE,
                                                             self.seed)
         self._data_root = None if data_root is None else Path(data_root)
-        self._full: Transitions | None = None
-        self._summary: dict | None = None
         self._placer: Go1TerrainEnv | None = None
 
     # --- environment ---

@@ -69,9 +69,7 @@ class RoundaboutTask(ShardGeneratedData, Task):
                                                             self.seed)
         self.horizon = self.make_env().horizon
         self._data_root = None if data_root is None else Path(data_root)
-        self._full: Transitions | None = None
         self._pool: Transitions | None = None
-        self._summary: dict | None = None
 
     # --- environment ---
     def make_env(self, seed: int | None = None) -> RoundaboutDrivingEnv:
