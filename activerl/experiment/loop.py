@@ -45,6 +45,7 @@ from activerl.collect.dataset_actions import DatasetActions
 from activerl.collect.goal_policy import GoalPolicy, GoalPolicyConfig, train_goal_policy
 from activerl.collect.refit import AgentState, RefitPlan, TrainWhileCollecting, refit, train_in_chunks
 from activerl.collect.start_clusters import StartClusterConfig, StartClusters, cluster_states
+from activerl.datasets.minari_io import transitions_digest
 from activerl.datasets.replay_buffer import ReplayBuffer
 from activerl.datasets.transitions import DataSpec, Transitions
 from activerl.experiment.config import ExperimentConfig
@@ -52,8 +53,10 @@ from activerl.experiment.evaluation import Episodes, evaluate_episodes
 from activerl.experiment.methods import get_method
 from activerl.experiment.run_dir import (
     MAX_CANDIDATES_KEPT,
+    OFFLINE_DATA_FILE,
     OFFLINE_MACHINE_FILE,
     RunDir,
+    check_offline_data,
     offline_path,
     run_path_for,
     without_wall_clock,
@@ -139,10 +142,12 @@ def offline_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataS
     shared cache or trained now and cached."""
     learner, model = get_learner(cfg.learner), get_uncertainty_model(cfg.model)
     arrays = None
+    data = {"sha256": transitions_digest(offline), "rows": len(offline)}
 
     ldir = offline_path(runs_root, cfg.task, "learner", cfg.learner, cfg.offline_key("learner"))
     with file_lock(_lock_for(ldir)):  # one process trains a shared entry, the others wait and load it
         if (ldir / "evaluation.json").is_file():
+            check_offline_data(ldir, data["sha256"])
             learner_state = learner.load(ldir / "learner.msgpack")
             evaluation = read_json(ldir / "evaluation.json")
         else:
@@ -161,11 +166,13 @@ def offline_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataS
                           "wall_train_s": train_time}
             learner.save(learner_state, ldir / "learner.msgpack")
             atomic_write_json(ldir / OFFLINE_MACHINE_FILE, machine_record())
+            atomic_write_json(ldir / OFFLINE_DATA_FILE, data)
             atomic_write_json(ldir / "evaluation.json", evaluation)  # last: it marks the phase complete
 
     mdir = offline_path(runs_root, cfg.task, "model", cfg.model, cfg.offline_key("model"))
     with file_lock(_lock_for(mdir)):
         if (mdir / "model.msgpack").is_file():
+            check_offline_data(mdir, data["sha256"])
             # the entry may have been fitted for another metric (see ExperimentConfig.offline_key)
             model_state = model.load(mdir / "model.msgpack").replace(config=cfg.model_config)
         else:
@@ -174,7 +181,8 @@ def offline_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataS
             progress.phase(f"offline: fitting the {cfg.model} model", cfg.model_fit_steps)
             model_state, _ = train_in_chunks(model.fit, model_state, arrays, cfg.model_fit_steps,
                                               _key(cfg.seed, 0, _MODEL_FIT), cfg.train_chunk, progress)
-            model.save(model_state, mdir / "model.msgpack")
+            atomic_write_json(mdir / OFFLINE_DATA_FILE, data)
+            model.save(model_state, mdir / "model.msgpack")  # last: it marks the entry complete
     machine_file = ldir / OFFLINE_MACHINE_FILE
     learner_machine = read_json(machine_file) if machine_file.is_file() else None
     return learner_state, evaluation, model_state, learner_machine

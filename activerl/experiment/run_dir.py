@@ -88,6 +88,22 @@ def json_safe(obj):
 
 
 OFFLINE_MACHINE_FILE = "machine.json"  # beside a cached offline learner: what trained it
+# beside a cached offline learner or model: the SHA-256 of the data it was trained on. Its key is
+# the config's alone, so a regenerated dataset under the same id would otherwise reuse it silently.
+OFFLINE_DATA_FILE = "data.json"
+
+
+def check_offline_data(entry: Path, digest: str) -> None:
+    """Refuse the cached offline `entry` if it was trained on other data than `digest`'s (an entry
+    made before digests were kept is taken as it is)."""
+    path = entry / OFFLINE_DATA_FILE
+    if not path.is_file():
+        return
+    kept = read_json(path).get("sha256")
+    if kept != digest:
+        raise ValueError(f"{entry}: trained on other data (sha256 {str(kept)[:12]}...) than the task's "
+                         f"dataset now ({digest[:12]}...): the dataset was made again; delete {entry} "
+                         f"to train it on the current data")
 
 # --- The compact record ---
 SUMMARY_FILE = "summary.npz"

@@ -28,7 +28,7 @@ import numpy as np
 from activerl.datasets import minari_io
 from activerl.datasets.transitions import Transitions
 from activerl.tasks.antmaze_env import MAZE_SCALING, NQ, OBS_DIM, SIM_DIM, AntMazeEnv, antmaze
-from activerl.tasks.antmaze_generator import DATA_HORIZON, GENERATOR_VERSION, check_variant, generate_antmaze
+from activerl.tasks.antmaze_generator import DATA_HORIZON, check_variant, generate_antmaze, generator_version
 from activerl.tasks.base import MazeView, ReferenceReturns, Task, seeded
 from activerl.tasks.dataset_store import (
     ShardGeneratedData,
@@ -95,7 +95,8 @@ class AntMazeTask(ShardGeneratedData, Task):
         from activerl.tasks.behavior_policy import read_shipped_info
 
         return {"generator": "activerl.tasks.antmaze_generator.generate_antmaze",
-                "generator_version": GENERATOR_VERSION, "maze": self.maze, "variant": self.variant,
+                "generator_version": generator_version(self.maze, self.variant),
+                "maze": self.maze, "variant": self.variant,
                 "horizon": DATA_HORIZON, "num_samples": self.num_samples, "seed": self.seed,
                 "behavior_policy": WALKER,
                 "behavior_policy_sha256": read_shipped_info(WALKER)["weights_sha256"]}

@@ -22,7 +22,11 @@ controller (`ant_controller.AntWaypointController`, the shipped `ant-walker` pol
 
 Starts and goals by variant (D4RL's dataset names):
 - `umaze` (antmaze-umaze): every episode from the maze's start cell to its goal cell.
-- `diverse`: start and goal cells uniform over the free cells, distinct.
+- `diverse`: as D4RL's generator, the goal cell is drawn from the map's marked goal cells if it has
+  any, else uniformly over the free cells, and the start cell uniformly over the free cells, not the
+  goal's. D4RL's umaze map marks one goal cell, the evaluation goal's (`DIVERSE_GOAL_CELLS`): its
+  umaze-diverse data are random starts all walking to the one goal (hence its BC near 54 there,
+  against 0 on medium and large); the medium and large diverse maps mark none.
 - `play`: a (start, goal) pair uniform over `PLAY_PAIRS[maze]`, a fixed hand-picked list (D4RL's
   play data used hand-picked starts and goals; its lists are not published, these are ours: dead
   ends and corners of each maze, the evaluation goal among them).
@@ -55,6 +59,10 @@ from activerl.tasks.antmaze_env import GOAL_RADIUS, NU, OBS_DIM, SIM_DIM, AntMaz
 from activerl.tasks.behavior_policy import BehaviorPolicy
 
 GENERATOR_VERSION = 1  # bump when the generator's output for a seed changes
+# (maze, variant): the version where that data alone changed since GENERATOR_VERSION was set, so the
+# other stored datasets stay valid. 2: umaze-diverse's goals in the evaluation goal cell (before,
+# uniform over the free cells: 5.9% rows with reward and an IQL scoring 1.0 where the paper has 56).
+VARIANT_REVISIONS = {("umaze", "diverse"): 2}
 VARIANTS = ("umaze", "diverse", "play")
 DATA_HORIZON = 1000  # D4RL's generator: 1,000-step episodes in every maze
 ACTION_NOISE = 0.2  # D4RL --noisy
@@ -69,6 +77,8 @@ PLAY_PAIRS = {
     "large": (((1, 1), (7, 9)), ((1, 10), (7, 1)), ((7, 1), (1, 10)), ((3, 1), (5, 10)),
               ((5, 10), (7, 4)), ((7, 10), (1, 4)), ((1, 6), (7, 5)), ((7, 4), (3, 9))),
 }
+# the `diverse` variant's goal cells where D4RL's map marks some (U_MAZE: its `g`); other mazes: any free cell
+DIVERSE_GOAL_CELLS = {"umaze": ((3, 1),)}
 # up, down, left, right in (row, col)
 _MOVES = ((-1, 0), (1, 0), (0, -1), (0, 1))
 
@@ -142,14 +152,21 @@ def episode_cells(maze: AntMaze, variant: str, rng: np.random.Generator) -> tupl
     if variant == "umaze":
         return maze.start_cell, maze.goal_cell
     if variant == "diverse":
-        free = maze.layout.free_cells
-        i, j = rng.choice(len(free), size=2, replace=False)
-        return tuple(free[i]), tuple(free[j])
+        free = [tuple(c) for c in maze.layout.free_cells]
+        goals = DIVERSE_GOAL_CELLS.get(maze.name, free)
+        goal = tuple(goals[int(rng.integers(len(goals)))])
+        starts = [c for c in free if c != goal]
+        return starts[int(rng.integers(len(starts)))], goal
     if variant == "play":
         pairs = PLAY_PAIRS[maze.name]
         start, goal = pairs[int(rng.integers(len(pairs)))]
         return start, goal
     raise ValueError(f"unknown antmaze data variant {variant!r}; known: {', '.join(VARIANTS)}")
+
+
+def generator_version(maze: str, variant: str) -> int:
+    """The version of the generator's output for this maze and variant (`VARIANT_REVISIONS`)."""
+    return VARIANT_REVISIONS.get((maze, variant), GENERATOR_VERSION)
 
 
 def check_variant(maze: str, variant: str) -> None:
@@ -247,8 +264,8 @@ def generate_antmaze(maze: str, variant: str, num_samples: int, seed: int, progr
     run_shard = functools.partial(generate_shard, maze=maze, variant=variant, seed=seed,
                                   episodes_per_shard=episodes_per_shard, policy=policy, horizon=horizon)
     # what the shards depend on (shards made otherwise are removed)
-    settings = {"generator_version": GENERATOR_VERSION, "maze": maze, "variant": variant, "seed": seed,
-                "episodes_per_shard": episodes_per_shard, "horizon": horizon}
+    settings = {"generator_version": generator_version(maze, variant), "maze": maze, "variant": variant,
+                "seed": seed, "episodes_per_shard": episodes_per_shard, "horizon": horizon}
     out = generate_in_shards(
         tally, run_shard, work_dir, settings, episodes_per_shard, _rows, workers,
         f"generating antmaze-{maze} {variant} data ({workers} worker{'s' if workers > 1 else ''})",

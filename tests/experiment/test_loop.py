@@ -247,6 +247,21 @@ def test_a_run_under_a_second_name_is_not_run_again(straight, tmp_path):
     assert find_same_run(root, tiny_config("active-min")) is None
 
 
+def test_a_cached_offline_phase_refuses_other_data_under_the_same_key(straight):
+    """The _offline/ key is the config's alone: a dataset made again (same id, other rows) must not
+    silently reuse the learner and model trained on the old rows."""
+    from activerl.experiment.loop import _spec_for, offline_phase
+    from activerl.tasks import get_task
+
+    cfg, root, _ = straight
+    task = get_task(cfg.task, num_samples=cfg.num_samples, seed=cfg.dataset_seed)
+    offline = task.offline_dataset()
+    offline_phase(cfg, task, offline, _spec_for(task, offline), root, NullProgress())  # same data: loads
+    changed = dataclasses.replace(offline, rewards=offline.rewards + 1.0)
+    with pytest.raises(ValueError, match=r"learner-td3bc-.*trained on other data.*delete"):
+        offline_phase(cfg, task, changed, _spec_for(task, changed), root, NullProgress())
+
+
 def test_every_learner_field_keys_the_offline_phase():
     # The cached offline state carries its config: a run with another fine-tuning setting must not
     # share it, or it would fine-tune with the cached setting.

@@ -35,6 +35,12 @@ def test_variants_draw_their_starts_and_goals():
     draws = [gen.episode_cells(medium, "diverse", rng) for _ in range(200)]
     assert all(s in free and g in free and s != g for s, g in draws)
     assert len({g for _, g in draws}) > len(gen.PLAY_PAIRS["medium"])  # goals all over the maze
+    # umaze-diverse: D4RL's umaze map marks one goal cell, the evaluation goal's; starts anywhere else
+    umaze = antmaze("umaze")
+    draws = [gen.episode_cells(umaze, "diverse", rng) for _ in range(200)]
+    assert {g for _, g in draws} == {umaze.goal_cell}
+    assert {s for s, _ in draws} == set(map(tuple, umaze.layout.free_cells)) - {umaze.goal_cell}
+    assert gen.generator_version("umaze", "diverse") > gen.generator_version("medium", "diverse")
     play = {gen.episode_cells(medium, "play", rng) for _ in range(200)}
     assert play == set(gen.PLAY_PAIRS["medium"])
     for maze, pairs in gen.PLAY_PAIRS.items():  # every hand-picked cell is free and reachable
