@@ -44,6 +44,8 @@ FIELDS_ADDED_LATER = frozenset({
     ("CQLConfig", "reward_scale"), ("CQLConfig", "reward_shift"),
     # issue 50: learner updates interleaved with the collection (Table 3's loop)
     ("ExperimentConfig", "update_every"),
+    # issue 48: when BPPO replaces pi_old
+    ("BPPOConfig", "old_policy_update"),
 })
 
 

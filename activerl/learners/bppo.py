@@ -27,8 +27,11 @@ Q_targ at the data's actions by squared error (IQL's value step at expectile 0.5
 minimiser is E_{a ~ data}[Q(s, a)], and Q bootstraps from V(s'): in expectation over a' this is
 the SARSA target, so Q and V estimate Q^beta and V^beta, the advantage BPPO needs.
 `value_expectile` > 0.5 makes V IQL's optimistic upper expectile instead.
-Note: pi_old is replaced every `k_steps` PPO steps (the reference code replaces it when an
-online evaluation of pi improves, which needs the environment during training).
+Note: pi_old is replaced every `k_steps` PPO steps (`old_policy_update` "always"), or at those
+steps only where pi's deterministic action scores a higher Q_targ than pi_old's on the batch
+("q_improves"). The reference code replaces it when an online evaluation of pi improves, which
+needs the environment during training (and would spend interactions outside the budget); while
+pi_old stays, the clip keeps pi near it.
 Note: the clip range and the PPO LR decay per PPO step for `decay_steps` steps, then stay:
 eps_k = clip_ratio * clip_decay ** min(k, decay_steps), likewise the LR with `lr_decay` (the
 reference code: clip x 0.96 per step and LR x 0.98 every 2nd step, for its first 200 steps;
@@ -71,6 +74,8 @@ from activerl.learners.networks import (
 from activerl.learners.protocol import LearnerDef, register
 from activerl.learners.training import adam_step, check_config, make_train
 
+OLD_POLICY_UPDATES = ("always", "q_improves")
+
 
 @dataclasses.dataclass(frozen=True)
 class BPPOConfig:
@@ -78,8 +83,12 @@ class BPPOConfig:
     # BC updates before policy improvement begins (reference: 500k BC steps); `begin_finetune`
     # starts it earlier
     bc_steps: int = 500_000
-    # pi_old is replaced by pi every k_steps PPO updates (our rule; see the docstring)
+    # pi_old is considered for replacement by pi every k_steps PPO updates (see the docstring)
     k_steps: int = 10
+    # when a considered replacement happens: "always", or "q_improves": only if the batch's
+    # Q_targ(s, mode pi(s)) beats Q_targ(s, mode pi_old(s)) on average (an offline stand-in for
+    # the reference code's rule, which replaces pi_old when an online evaluation of pi improves)
+    old_policy_update: str = "always"
     # PPO's clip range epsilon at the first improvement step
     clip_ratio: float = 0.25
     # epsilon and the PPO LR are multiplied by these per PPO step, for decay_steps steps
@@ -125,6 +134,7 @@ class BPPOConfig:
         checks.in_open(self, "value_expectile", 0.0, 1.0)
         checks.non_negative(self, "bc_steps", "decay_steps", "entropy_weight")
         checks.ordered(self, "log_std_min", "log_std_max")
+        checks.one_of(self, "old_policy_update", OLD_POLICY_UPDATES)
         check_network_init(self)
 
 
@@ -230,6 +240,15 @@ def advantages(state: BPPOState, obs: jax.Array, actions: jax.Array) -> tuple[ja
     return jnp.where(adv > 0, cfg.advantage_omega, 1.0 - cfg.advantage_omega) * adv, raw
 
 
+def policy_gain(state: BPPOState, obs: jax.Array) -> jax.Array:
+    """Mean over `obs` of Q_targ(s, mode pi(s)) - Q_targ(s, mode pi_old(s)): the `q_improves` rule's
+    paired estimate of whether pi beats pi_old (one-step, under the behaviour policy's Q)."""
+    actor, critic = _actor(state.config, state.spec), _critic(state.config)
+    q = [critic.apply(state.target_critic, obs, actor.apply(params, obs).mode())
+         for params in (state.actor, state.old_actor)]
+    return (q[0] - q[1]).mean()
+
+
 def ppo_loss(params, state: BPPOState, batch: Batch, key: jax.Array) -> tuple[jax.Array, dict]:
     """The PPO loss of pi = `params` against `state.old_actor`, at actions drawn from pi_old."""
     cfg, actor = state.config, _actor(state.config, state.spec)
@@ -247,7 +266,8 @@ def ppo_loss(params, state: BPPOState, batch: Batch, key: jax.Array) -> tuple[ja
 
 
 _BC_KEYS = ("bc/loss",)
-_PPO_KEYS = ("ppo/loss", "ppo/ratio", "ppo/clip_fraction", "ppo/clip", "ppo/entropy", "ppo/advantage")
+_PPO_KEYS = ("ppo/loss", "ppo/ratio", "ppo/clip_fraction", "ppo/clip", "ppo/entropy", "ppo/advantage",
+             "ppo/renewed")
 
 
 def _zeros(keys: tuple[str, ...]) -> dict:
@@ -275,12 +295,16 @@ def update(state: BPPOState, batch: Batch, key: jax.Array) -> tuple[BPPOState, d
         return state.replace(actor=actor, bc_opt=bc_opt), info
 
     def ppo_step(state):
-        renew = (state.step - state.ppo_start) % cfg.k_steps == 0
+        k = state.step - state.ppo_start
+        renew = k % cfg.k_steps == 0
+        if cfg.old_policy_update == "q_improves":  # pi_old at the first PPO step is pi_beta, always
+            renew = renew & ((k == 0) | (policy_gain(state, batch.observations) > 0.0))
         old_actor = jax.tree_util.tree_map(lambda p, o: jnp.where(renew, p, o), state.actor, state.old_actor)
         state = state.replace(old_actor=old_actor)
         (_, info), grads = jax.value_and_grad(ppo_loss, has_aux=True)(state.actor, state, batch, key)
         actor, ppo_opt = adam_step(_ppo_tx(cfg), state.actor, state.ppo_opt, grads)
-        info = {**info, **_zeros(_BC_KEYS), "bc/updated": jnp.zeros(()), "ppo/updated": jnp.ones(())}
+        info = {**info, **_zeros(_BC_KEYS), "bc/updated": jnp.zeros(()), "ppo/updated": jnp.ones(()),
+                "ppo/renewed": renew.astype(jnp.float32)}
         return state.replace(actor=actor, ppo_opt=ppo_opt), info
 
     new, actor_info = jax.lax.cond(state.step < state.ppo_start, bc_step, ppo_step, state)

@@ -173,3 +173,32 @@ def test_ppo_improves_on_bc_in_a_one_step_problem():
     state, _ = _train(state, buffer, 30, jax.random.PRNGKey(2))  # 150 PPO updates
     assert bc_distance > 0.7, "BC should sit near the data's mean action"
     assert distance(state) < 0.6 * bc_distance, (bc_distance, distance(state))
+
+
+def test_q_improves_keeps_pi_old_unless_pi_scores_higher_under_q():
+    """`old_policy_update = "q_improves"`: at a renewal step pi_old becomes pi only where
+    `policy_gain` (Q_targ at pi's mode against pi_old's, same states) is positive; "always" renews
+    regardless. Shown on the one-step problem, with pi_old the PPO-improved policy and pi the BC one."""
+    c, unit = np.array([0.6, -0.6], np.float32), np.random.default_rng(0).uniform(-1.0, 1.0, (64, 2))
+    actions = (LOW + (unit + 1.0) * 0.5 * (HIGH - LOW)).astype(np.float32)
+    rewards = -((unit - c) ** 2).sum(1).astype(np.float32)
+    t = dataclasses.replace(make_dataset(), actions=actions, rewards=rewards, terminals=np.ones(64, bool))
+    spec, buffer = make_problem(t)
+    state = bppo.init(jax.random.PRNGKey(0), spec, CFG).replace(ppo_start=jnp.full((), 500, jnp.int32))
+    bc, _ = _train(state, buffer, 100, jax.random.PRNGKey(1))  # 500 BC updates, Q fitted beside
+    improved, _ = _train(bc, buffer, 30, jax.random.PRNGKey(2))  # 150 PPO updates
+    obs = jnp.asarray(t.observations)
+    gain = float(bppo.policy_gain(improved.replace(old_actor=bc.actor), obs))
+    assert gain > 0.0, "the PPO-improved policy should score higher under Q than BC"
+    # pi = BC, pi_old = improved, at a renewal step (k = 2 = k_steps) of each rule
+    worse = improved.replace(actor=bc.actor, old_actor=improved.actor,
+                             ppo_start=improved.step - 2 * CFG.k_steps)
+    batch = sample_batch(buffer, jax.random.PRNGKey(3), CFG.batch_size)
+    for rule, renews in (("q_improves", False), ("always", True)):
+        s = worse.replace(config=dataclasses.replace(CFG, old_policy_update=rule))
+        after, info = bppo.update(s, batch, jax.random.PRNGKey(4))
+        assert float(info["ppo/renewed"]) == float(renews), rule
+        kept = leaves_equal(after.old_actor, improved.actor)
+        assert kept != renews, f"{rule}: pi_old {'kept' if kept else 'replaced'}"
+    with pytest.raises(ValueError, match="BPPOConfig.old_policy_update"):
+        bppo.BPPOConfig(old_policy_update="sometimes")
