@@ -2,6 +2,7 @@
 
     python benchmarks/go1_bppo_probe.py                                  # 5,000 PPO steps, offline data
     python benchmarks/go1_bppo_probe.py --set k_steps=1000000000         # pi_old never renewed
+    python benchmarks/go1_bppo_probe.py --set k_steps=1000 restart_decay=true   # several overrides: one --set
     python benchmarks/go1_bppo_probe.py --at 0 500 2000 --episodes 10
 
 In the Go1 grid's active phase BPPO's fine-tuned policy rose once and then fell in every episode,

@@ -45,7 +45,7 @@ FIELDS_ADDED_LATER = frozenset({
     # issue 50: learner updates interleaved with the collection (Table 3's loop)
     ("ExperimentConfig", "update_every"),
     # issue 48: when BPPO replaces pi_old
-    ("BPPOConfig", "old_policy_update"),
+    ("BPPOConfig", "old_policy_update"), ("BPPOConfig", "restart_decay"),
 })
 
 

@@ -90,8 +90,13 @@ FAMILY_PRESETS = {
         # The paper's Go1: BC offline, BPPO in the active phase (section 4), which is one learner
         # here: `bppo` clones the data until `begin_finetune`, then improves by clipped steps. Its
         # actor is stochastic (epsilon 0.3, its own samples); epochs not given (8); ensemble 512.
+        # BPPO in rounds of 1,000 steps, pi_old replaced and the clip's decay restarted at each
+        # (the reference code's one run of ~1,000 steps, again on the grown buffer): with pi_old
+        # replaced every 10 steps and the clip decayed once, the cloned gait fell apart on the
+        # flat data alone within 5,000 steps (benchmarks/go1_bppo_probe.py, docs/findings.md#go1-bppo).
         FamilyPreset("go1", learner="bppo", epsilon=0.3, noise_scale=0.0,
-                     epochs=types.MappingProxyType({"": 8}), model_hidden=512),
+                     epochs=types.MappingProxyType({"": 8}), model_hidden=512,
+                     learner_config=types.MappingProxyType({"k_steps": 1000, "restart_decay": True})),
     )
 }
 

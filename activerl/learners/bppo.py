@@ -89,6 +89,10 @@ class BPPOConfig:
     # Q_targ(s, mode pi(s)) beats Q_targ(s, mode pi_old(s)) on average (an offline stand-in for
     # the reference code's rule, which replaces pi_old when an online evaluation of pi improves)
     old_policy_update: str = "always"
+    # with "always": each replacement of pi_old starts a new BPPO round, the clip range and the PPO
+    # LR decaying afresh from clip_ratio and actor_lr (step k's decay is that of k mod k_steps);
+    # False: they decay once, from the first PPO step (the reference code)
+    restart_decay: bool = False
     # PPO's clip range epsilon at the first improvement step
     clip_ratio: float = 0.25
     # epsilon and the PPO LR are multiplied by these per PPO step, for decay_steps steps
@@ -135,6 +139,9 @@ class BPPOConfig:
         checks.non_negative(self, "bc_steps", "decay_steps", "entropy_weight")
         checks.ordered(self, "log_std_min", "log_std_max")
         checks.one_of(self, "old_policy_update", OLD_POLICY_UPDATES)
+        if self.restart_decay and self.old_policy_update != "always":
+            raise ValueError(f"BPPOConfig.restart_decay: True needs old_policy_update 'always' (pi_old "
+                             f"replaced every k_steps), got {self.old_policy_update!r}")
         check_network_init(self)
 
 
@@ -169,7 +176,8 @@ def _value(config: BPPOConfig) -> ValueNet:
 
 def _ppo_tx(config: BPPOConfig) -> optax.GradientTransformation:
     def lr(count):  # count: PPO steps taken (the BC steps use their own optimiser)
-        return config.actor_lr * config.lr_decay ** jnp.minimum(count, config.decay_steps)
+        return config.actor_lr * config.lr_decay ** jnp.minimum(decay_step(config, count),
+                                                                config.decay_steps)
 
     return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), optax.adam(lr))
 
@@ -226,9 +234,16 @@ def clipped_surrogate(ratio: jax.Array, advantages: jax.Array, clip: jax.Array) 
     return jnp.minimum(ratio * advantages, jnp.clip(ratio, 1.0 - clip, 1.0 + clip) * advantages)
 
 
+def decay_step(config: BPPOConfig, ppo_step: jax.Array) -> jax.Array:
+    """How far the clip and the LR have decayed at PPO step k (0-based): k, or with `restart_decay`
+    the steps since pi_old was last replaced."""
+    return ppo_step % config.k_steps if config.restart_decay else ppo_step
+
+
 def clip_range(config: BPPOConfig, ppo_step: jax.Array) -> jax.Array:
-    """eps_k = clip_ratio * clip_decay ** min(k, decay_steps) at PPO step k (0-based)."""
-    return config.clip_ratio * config.clip_decay ** jnp.minimum(ppo_step, config.decay_steps)
+    """eps_k = clip_ratio * clip_decay ** min(decay_step(k), decay_steps) at PPO step k (0-based)."""
+    decayed = jnp.minimum(decay_step(config, ppo_step), config.decay_steps)
+    return config.clip_ratio * config.clip_decay ** decayed
 
 
 def advantages(state: BPPOState, obs: jax.Array, actions: jax.Array) -> tuple[jax.Array, jax.Array]:

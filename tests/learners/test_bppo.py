@@ -202,3 +202,16 @@ def test_q_improves_keeps_pi_old_unless_pi_scores_higher_under_q():
         assert kept != renews, f"{rule}: pi_old {'kept' if kept else 'replaced'}"
     with pytest.raises(ValueError, match="BPPOConfig.old_policy_update"):
         bppo.BPPOConfig(old_policy_update="sometimes")
+
+
+def test_restart_decay_starts_each_round_of_pi_old_afresh():
+    """`restart_decay`: the clip range (and the PPO LR, by the same step) decay from their start
+    again at every replacement of pi_old; without it they decay once from the first PPO step."""
+    once = bppo.BPPOConfig(k_steps=100, decay_steps=50)
+    rounds = dataclasses.replace(once, restart_decay=True)
+    steps = jnp.array([0, 49, 99, 100, 149, 250])
+    decayed = {rounds: [0, 49, 50, 0, 49, 50], once: [0, 49, 50, 50, 50, 50]}
+    for cfg, k in decayed.items():
+        np.testing.assert_allclose(bppo.clip_range(cfg, steps), 0.25 * 0.96 ** np.array(k), rtol=1e-5)
+    with pytest.raises(ValueError, match="BPPOConfig.restart_decay"):
+        dataclasses.replace(once, restart_decay=True, old_policy_update="q_improves")

@@ -214,3 +214,16 @@ def test_scores_are_0_for_random_actions_and_100_for_the_trot_on_flat_ground():
     assert ref.random < ref.expert and "--families go1" in ref.source
     assert ref == get_task("go1-easy").reference_returns  # one scale for the three terrains
     np.testing.assert_allclose(normalized_score(task, [ref.random, ref.expert]), [0.0, 100.0])
+
+
+def test_the_family_preset_runs_bppo_in_rounds():
+    """BC offline (100k updates < bc_steps), then BPPO in rounds of 1,000 steps with pi_old replaced
+    and the clip's decay restarted at each (docs/findings.md#go1-bppo)."""
+    from activerl.experiment.config import make_config
+
+    cfg = make_config("go1-hard", "active")
+    lc = cfg.learner_config
+    assert cfg.learner == "bppo" and cfg.offline_steps <= lc.bc_steps
+    assert (lc.k_steps, lc.restart_decay, lc.old_policy_update) == (1000, True, "always")
+    assert (cfg.agent.exploration.epsilon, cfg.agent.exploration.noise_scale) == (0.3, 0.0)
+    assert cfg.model_config.hidden == 512
