@@ -29,7 +29,9 @@ Starts and goals by variant (D4RL's dataset names):
   against 0 on medium and large); the medium and large diverse maps mark none.
 - `play`: a (start, goal) pair uniform over `PLAY_PAIRS[maze]`, a fixed hand-picked list (D4RL's
   play data used hand-picked starts and goals; its lists are not published, these are ours: dead
-  ends and corners of each maze, the evaluation goal among them).
+  ends and corners of each maze, the evaluation goal among them). D4RL's play files are named
+  `multistart_True`, which in its script means random starts with goals from the map's marked
+  cells; we follow the D4RL paper's words (hand-picked starts and goals) and the issue's.
 The commanded goal is the goal cell's centre + U(-GOAL_JITTER, GOAL_JITTER) per axis (the umaze
 variant's too), so the ant is asked to reach every part of its goal cell.
 
