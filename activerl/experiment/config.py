@@ -52,7 +52,9 @@ FIELDS_ADDED_LATER = frozenset({
 def key_dict(value):
     """`dataclasses.asdict(value)` for cache keys: recursive, minus `FIELDS_ADDED_LATER` at their
     default. (Every other field counts, fine-tuning-only ones included: the cached offline state
-    carries its config, so a run sharing it would fine-tune with the cached config's values.)"""
+    carries its config, so a run sharing it would fine-tune with the cached config's values; a
+    learner with an `offline_view` leaves out what its offline phase never reads, and the loop puts
+    the run's own config on the state it loads.)"""
     if isinstance(value, AgentConfig):  # keys from the schema-1 layout, so they did not move
         return value.legacy_dict()
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
@@ -204,7 +206,9 @@ class ExperimentConfig:
     def offline_key(self, part: str) -> str:
         """A short hash of what the offline learner ("learner") or model ("model") depends on."""
         if part == "learner":
-            return self._cache_key(learner=self.learner, config=key_dict(self.learner_config),
+            view = get_learner(self.learner).offline_view
+            config = self.learner_config if view is None else view(self.learner_config, self.offline_steps)
+            return self._cache_key(learner=self.learner, config=key_dict(config),
                                    steps=self.offline_steps, eval_episodes=self.eval_episodes)
         return self._cache_key(model=self.model, config=key_dict(_fit_config(self.model_config)),
                                steps=self.model_fit_steps)

@@ -149,6 +149,8 @@ def offline_phase(cfg: ExperimentConfig, task, offline: Transitions, spec: DataS
         if (ldir / "evaluation.json").is_file():
             check_offline_data(ldir, data["sha256"])
             learner_state = learner.load(ldir / "learner.msgpack")
+            if learner.offline_view is not None:  # shared across fields the phase never read
+                learner_state = learner_state.replace(config=cfg.learner_config)
             evaluation = read_json(ldir / "evaluation.json")
         else:
             arrays = ReplayBuffer.from_transitions(offline).arrays()

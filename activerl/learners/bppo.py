@@ -75,6 +75,9 @@ from activerl.learners.protocol import LearnerDef, register
 from activerl.learners.training import adam_step, check_config, make_train
 
 OLD_POLICY_UPDATES = ("always", "q_improves")
+# the fields only PPO steps read: an offline phase of BC alone is the same whatever they hold
+PPO_FIELDS = ("k_steps", "old_policy_update", "restart_decay", "clip_ratio", "clip_decay", "lr_decay",
+              "decay_steps", "entropy_weight", "advantage_omega", "normalize_advantage", "max_grad_norm")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -198,6 +201,15 @@ def init(key: jax.Array, spec: DataSpec, config: BPPOConfig = BPPOConfig()) -> B
         step=jnp.zeros((), jnp.int32), ppo_start=jnp.full((), config.bc_steps, jnp.int32),
         config=config, spec=spec,
     )
+
+
+def offline_view(config: BPPOConfig, offline_steps: int) -> BPPOConfig:
+    """`config` with PPO_FIELDS at their defaults if `offline_steps` updates are BC alone (so fine-
+    tuning variants share one cached offline phase), else `config`."""
+    if offline_steps > config.bc_steps:
+        return config
+    defaults = BPPOConfig()
+    return dataclasses.replace(config, **{f: getattr(defaults, f) for f in PPO_FIELDS})
 
 
 def begin_finetune(state: BPPOState, total_steps: int) -> BPPOState:
@@ -344,4 +356,5 @@ DEFINITION = register(LearnerDef(
     name="bppo", config_cls=BPPOConfig, init=init, update=update, train=train, act=act,
     sample_actions=sample_actions, exploration_action=exploration_action,
     begin_finetune=begin_finetune, save=checkpoint.save, load=checkpoint.load, stochastic=True,
+    offline_view=offline_view,
 ))

@@ -24,6 +24,12 @@ whose `config` is a static field, so `update(state, batch, key)` needs nothing e
                                                               starts if BC still runs; others:
                                                               unchanged)
     save(state, path) / load(path) -> state
+    offline_view(config, offline_steps) -> config             optional: the config as an offline
+                                                              phase of `offline_steps` updates
+                                                              reads it, fields it never reads at
+                                                              their defaults (the phase's cache
+                                                              key; BPPO: its PPO fields when the
+                                                              phase is BC alone)
 
 Every function that may be jitted takes the state first; seeds vectorise with `jax.vmap`
 over stacked states (the `config` is shared, being static), best through
@@ -51,6 +57,7 @@ class LearnerDef:
     save: Callable[..., Any]
     load: Callable[..., Any]
     stochastic: bool  # True: sample_actions draws from the policy distribution
+    offline_view: Callable[[Any, int], Any] | None = None  # see the module docstring
 
 
 _REGISTRY: dict[str, LearnerDef] = {}

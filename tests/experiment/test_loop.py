@@ -262,6 +262,33 @@ def test_a_cached_offline_phase_refuses_other_data_under_the_same_key(straight):
         offline_phase(cfg, task, changed, _spec_for(task, changed), root, NullProgress())
 
 
+def test_bppo_fine_tuning_variants_share_one_offline_bc_phase(tmp_path):
+    """BPPO's offline phase is BC alone while offline_steps <= bc_steps: configs that differ only in
+    PPO fields share its cache entry, and the loaded state carries the run's own config."""
+    from activerl.experiment.loop import _spec_for, offline_phase
+    from activerl.tasks import get_task
+
+    def bppo_config(**ppo):
+        return make_config("maze2d-medium-easy", "finetune", "bppo", seed=0, protocol="cpu",
+                           learner_overrides={**LEARNER, "bc_steps": 1000, **ppo}, model_overrides=MODEL,
+                           **TINY)
+
+    first, second = bppo_config(), bppo_config(k_steps=7, restart_decay=True, clip_ratio=0.1)
+    assert first.offline_key("learner") == second.offline_key("learner")
+    assert bppo_config(actor_lr=3e-4).offline_key("learner") != first.offline_key("learner")  # BC reads it
+    longer = dataclasses.replace(first, offline_steps=2000)  # past bc_steps: PPO ran offline too
+    assert (dataclasses.replace(second, offline_steps=2000).offline_key("learner")
+            != longer.offline_key("learner"))
+    task = get_task(first.task, num_samples=first.num_samples, seed=first.dataset_seed)
+    offline = task.offline_dataset()
+    spec = _spec_for(task, offline)
+    state1, eval1, _, _ = offline_phase(first, task, offline, spec, tmp_path, NullProgress())
+    state2, eval2, _, _ = offline_phase(second, task, offline, spec, tmp_path, NullProgress())
+    assert len(list((tmp_path / first.task / "_offline").glob("learner-*[!k]"))) == 1  # trained once
+    assert eval1["scores"] == eval2["scores"]  # the one BC policy
+    assert state1.config == first.learner_config and state2.config == second.learner_config
+
+
 def test_every_learner_field_keys_the_offline_phase():
     # The cached offline state carries its config: a run with another fine-tuning setting must not
     # share it, or it would fine-tune with the cached setting.
