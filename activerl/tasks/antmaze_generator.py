@@ -24,7 +24,7 @@ Starts and goals by variant (D4RL's dataset names):
 - `umaze` (antmaze-umaze): every episode from the maze's start cell to its goal cell.
 - `diverse`: as D4RL's generator, the goal cell is drawn from the map's marked goal cells if it has
   any, else uniformly over the free cells, and the start cell uniformly over the free cells, not the
-  goal's. D4RL's umaze map marks one goal cell, the evaluation goal's (`DIVERSE_GOAL_CELLS`): its
+  goal's. D4RL's umaze map marks one goal cell, the evaluation goal's (`DIVERSE_AT_EVALUATION_GOAL`): its
   umaze-diverse data are random starts all walking to the one goal (hence its BC near 54 there,
   against 0 on medium and large); the medium and large diverse maps mark none.
 - `play`: a (start, goal) pair uniform over `PLAY_PAIRS[maze]`, a fixed hand-picked list (D4RL's
@@ -79,8 +79,9 @@ PLAY_PAIRS = {
     "large": (((1, 1), (7, 9)), ((1, 10), (7, 1)), ((7, 1), (1, 10)), ((3, 1), (5, 10)),
               ((5, 10), (7, 4)), ((7, 10), (1, 4)), ((1, 6), (7, 5)), ((7, 4), (3, 9))),
 }
-# the `diverse` variant's goal cells where D4RL's map marks some (U_MAZE: its `g`); other mazes: any free cell
-DIVERSE_GOAL_CELLS = {"umaze": ((3, 1),)}
+# the mazes whose `diverse` goals are all in the evaluation goal's cell: D4RL's U_MAZE marks that cell
+# alone as a goal (`g`); the other mazes' diverse goals are any free cell
+DIVERSE_AT_EVALUATION_GOAL = frozenset({"umaze"})
 # up, down, left, right in (row, col)
 _MOVES = ((-1, 0), (1, 0), (0, -1), (0, 1))
 
@@ -155,8 +156,8 @@ def episode_cells(maze: AntMaze, variant: str, rng: np.random.Generator) -> tupl
         return maze.start_cell, maze.goal_cell
     if variant == "diverse":
         free = [tuple(c) for c in maze.layout.free_cells]
-        goals = DIVERSE_GOAL_CELLS.get(maze.name, free)
-        goal = tuple(goals[int(rng.integers(len(goals)))])
+        goals = [tuple(maze.goal_cell)] if maze.name in DIVERSE_AT_EVALUATION_GOAL else free
+        goal = goals[int(rng.integers(len(goals)))]
         starts = [c for c in free if c != goal]
         return starts[int(rng.integers(len(starts)))], goal
     if variant == "play":
