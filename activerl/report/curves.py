@@ -9,6 +9,7 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import FuncFormatter  # noqa: E402
 
 from activerl.report.maze_plot import save_figure  # noqa: E402
 from activerl.report.stats import Curve, final_score, last_two_score  # noqa: E402
@@ -33,6 +34,8 @@ def learning_curves_figure(curves_by_task: dict[str, dict[str, Curve]], path, yl
             ax.fill_between(c.env_steps, mean - std, mean + std, alpha=0.2, color=line.get_color())
         ax.set_title(task, fontsize=10)
         ax.set_xlabel("online environment steps")
+        # 5k, 10k, ...: full numbers every 5,000 steps run into each other
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v / 1000:g}k" if v else "0"))
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
         # below the panel, so that many rows do not cover the curves
